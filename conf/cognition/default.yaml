@@ -1,0 +1,16 @@
+# The cognitive tiers (Table I, "Algorithm & Cognitive Parameters").
+t_llm_s: 1.0                 # T_LLM, UAV LLM reasoning interval [s]
+t_haps_s: 5.0                # T_HAPS, HAPS strategic timescale [s]
+t_edge_s: 0.6                # t_edge, edge inference latency [s]
+t_cloud_s: 2.55              # t_cloud = t_inf + t_tx, cloud inference latency [s]
+rho_thresh: -10.0            # rho_thresh, reflection trigger threshold
+memory_k: 5                  # K, memory retrieval size [experiences]
+memory_size: 200
+trigger: threshold
+latency_mode: modeled
+on_late: wait
+wr_stable_mbps: 20.0         # Stable link when WR >= 20 Mbps (Sec. IV-D)
+warning_factor: 3.0          # Warning zone: d_safe <= d <= 3 d_safe (Sec. IV-D)
+target_near_m: 50.0
+target_far_m: 200.0
+haps_near_quota_fraction: 0.8

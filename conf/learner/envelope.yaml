@@ -1,0 +1,10 @@
+# Envelope MORL (Yang et al., NeurIPS 2019); shares the DDQN rows of Table I.
+defaults:
+  - ddqn
+  - _self_
+
+name: envelope
+num_sample_weights: 4
+homotopy_initial: 0.0
+homotopy_final: 1.0
+homotopy_fraction: 0.5

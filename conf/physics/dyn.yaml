@@ -1,0 +1,6 @@
+# Physics backend 'dyn'.
+defaults:
+  - base
+  - _self_
+
+backend: dyn

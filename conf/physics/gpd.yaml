@@ -1,0 +1,6 @@
+# Physics backend 'gpd'.
+defaults:
+  - base
+  - _self_
+
+backend: gpd

@@ -1,0 +1,6 @@
+# Physics backend 'pybullet'.
+defaults:
+  - base
+  - _self_
+
+backend: pybullet

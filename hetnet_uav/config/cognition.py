@@ -1,0 +1,64 @@
+"""The two LLM tiers: edge reflection and HAPS meta-controller (owned by cognition)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from .fields import bounded
+
+
+@dataclass
+class LLMBackendConfig:
+    """One LLM backend (edge or HAPS)."""
+
+    backend: str = bounded(choices=["rule", "openai", "replay"])
+    model: str = ""
+    base_url: str = "http://127.0.0.1:8000/v1"
+    api_key_env: str = "OPENAI_API_KEY"
+    temperature: float = bounded(0.0, ge=0.0, le=2.0)
+    max_tokens: int = bounded(64, ge=1)
+    timeout_s: float = bounded(30.0, gt=0.0)
+    max_retries: int = bounded(2, ge=0)
+    max_concurrency: int = bounded(32, ge=1)
+    structured_output: bool = False
+    transcript: Optional[str] = None  # replay: path of a recorded llm_transcript.jsonl
+    on_missing: str = bounded("error", choices=["error", "fallback"])  # replay miss
+
+
+@dataclass
+class LLMConfig:
+    """Backends of the two tiers."""
+
+    edge: LLMBackendConfig = field(default_factory=LLMBackendConfig)
+    haps: LLMBackendConfig = field(default_factory=LLMBackendConfig)
+
+
+@dataclass
+class CognitionConfig:
+    """Timescales, latencies, trigger and memory of the cognitive tiers."""
+
+    t_llm_s: float = bounded(gt=0.0)  # T_LLM, edge reflection interval
+    t_haps_s: float = bounded(gt=0.0)  # T_HAPS, HAPS coordination interval
+    t_edge_s: float = bounded(ge=0.0)  # t_edge, edge inference latency
+    t_cloud_s: float = bounded(ge=0.0)  # t_cloud, HAPS inference + transmission latency
+    rho_thresh: float = bounded()  # reflection trigger threshold on interval reward
+    memory_k: int = bounded(ge=0, le=100)  # K few-shot examples
+    memory_size: int = bounded(ge=1)
+    trigger: str = bounded(choices=["threshold", "always"])
+    latency_mode: str = bounded(choices=["modeled", "measured"])
+    on_late: str = bounded(choices=["wait", "apply_late", "drop"])
+    wr_stable_mbps: float = bounded()  # Stable link if WR >= this
+    warning_factor: float = bounded(gt=1.0)  # Warning zone up to this x d_safe
+    target_near_m: float = bounded(gt=0.0)
+    target_far_m: float = bounded(gt=0.0)
+    haps_near_quota_fraction: float = bounded(gt=0.0, le=1.0)
+
+
+@dataclass
+class MethodConfig:
+    """Which method is trained: learner plus which cognitive tiers are on."""
+
+    name: str = bounded(choices=["ddqn", "envelope", "hier_llm", "edge_only", "haps_only"])
+    edge_llm: bool = False
+    haps_llm: bool = False

@@ -1,0 +1,33 @@
+"""Learners: Double DQN (SB3) and Envelope MORL (owned by the learn layer)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import List
+
+from .fields import bounded
+
+
+@dataclass
+class LearnerConfig:
+    """Hyper-parameters shared by both learners; Envelope adds its own below."""
+
+    name: str = bounded(choices=["ddqn", "envelope"])
+    learning_rate: float = bounded(gt=0.0, le=1.0)
+    gamma: float = bounded(ge=0.0, le=1.0)  # gamma_d, discount
+    target_update_interval: int = bounded(ge=1)  # in UAV transitions
+    buffer_size: int = bounded(ge=1)
+    batch_size: int = bounded(ge=1)
+    learning_starts: int = bounded(ge=0)
+    train_freq: int = bounded(ge=1)  # vector steps between gradient updates
+    gradient_steps: int = bounded(ge=1)
+    exploration_fraction: float = bounded(ge=0.0, le=1.0)
+    exploration_initial_eps: float = bounded(ge=0.0, le=1.0)
+    exploration_final_eps: float = bounded(ge=0.0, le=1.0)
+    net_arch: List[int] = field(default_factory=lambda: [256, 256])
+    max_grad_norm: float = bounded(gt=0.0)
+    # Envelope MORL only
+    num_sample_weights: int = bounded(1, ge=1)
+    homotopy_initial: float = bounded(0.0, ge=0.0, le=1.0)
+    homotopy_final: float = bounded(1.0, ge=0.0, le=1.0)
+    homotopy_fraction: float = bounded(0.5, ge=0.0, le=1.0)

@@ -1,0 +1,24 @@
+"""Training budgets (profiles smoke | quick | paper) and outputs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import List
+
+from .fields import bounded
+
+
+@dataclass
+class TrainConfig:
+    """How long to train and evaluate, and how often to checkpoint and log."""
+
+    profile: str = bounded(choices=["smoke", "quick", "paper"])
+    total_uav_steps: int = bounded(ge=1)  # UAV transitions of training
+    checkpoint_every_uav_steps: int = bounded(ge=1)
+    eval_seeds: List[int] = field(default_factory=lambda: [1000, 1001, 1002])
+    eval_duration_s: float = bounded(gt=0.0)  # simulated time per evaluation seed
+    steps_csv_every_s: float = bounded(gt=0.0)
+    progress: str = bounded("auto", choices=["auto", "bar", "log", "none"])
+    tensorboard: bool = True
+    device: str = "cpu"
+    torch_threads: int = bounded(1, ge=1)
