@@ -8,11 +8,12 @@ from typing import Any, Iterator
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
+from .errors import UserError
 from .fields import describe_range
 from .root import RootConfig
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError, ValueError):
     """A config value outside its allowed range. ``str(err)`` is one line."""
 
     def __init__(self, key: str, value: Any, allowed: str):

@@ -1,0 +1,291 @@
+"""``uav-hier <command> [hydra overrides…]`` — the command-line entry point.
+
+``train``, ``eval`` and ``render`` are Hydra apps over ``conf/`` (so ``-m`` multirun,
+``--cfg job``, overrides and shell completion work as in any Hydra app); ``figures`` and
+``bench`` take ordinary flags. Every config is validated before a job starts; a user's
+mistake prints one line and exits 2, never a traceback (``HETNET_DEBUG=1`` shows it).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import traceback
+from pathlib import Path
+from typing import Callable, List
+
+from hetnet_uav import __version__
+
+COMMANDS = {
+    "train": "train one method on one scenario (Hydra app; -m sweeps)",
+    "eval": "evaluate a saved run: uav-hier eval run_dir=DIR",
+    "figures": "regenerate the paper's Fig. 3a-d and summary tables from run directories",
+    "bench": "benchmarks: uav-hier bench {sim,radio,env,train,llm} [--json]",
+    "render": "3D plot / GIF of a run's evaluation episode: uav-hier render run_dir=DIR",
+}
+
+USAGE = "usage: uav-hier <command> [options | hydra overrides...]\n\ncommands:\n" + "\n".join(
+    f"  {name:<8} {text}" for name, text in COMMANDS.items()
+) + "\n\n'uav-hier <command> --help' for one command's help; Hydra commands also take --cfg job, -m, --info."
+
+EXIT_USER_ERROR = 2
+EXIT_NOT_BUILT = 3
+
+
+def _err(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _debug() -> bool:
+    return os.environ.get("HETNET_DEBUG", "") not in ("", "0")
+
+
+def _report(exc: BaseException, command: str) -> int:
+    """Print one line for an exception and return the exit code."""
+    from hetnet_uav.config import UserError, one_line_error
+
+    if _debug():
+        traceback.print_exc()
+    if isinstance(exc, UserError):
+        _err(f"uav-hier {command}: {one_line_error(exc) if 'config error' in str(exc) else exc}")
+        return EXIT_USER_ERROR
+    first = (str(exc).strip().splitlines() or [""])[0]
+    _err(f"uav-hier {command}: error: {type(exc).__name__}: {first} (HETNET_DEBUG=1 shows the traceback)")
+    return 1
+
+
+# --------------------------------------------------------------------------- Hydra commands
+def _task_train(cfg) -> None:
+    from hetnet_uav.experiment.runner import run_experiment
+
+    run_experiment(cfg, run_dir=os.getcwd())
+
+
+def _task_eval(cfg) -> None:
+    from hetnet_uav.experiment.runner import evaluate_run
+
+    evaluate_run(cfg, run_dir=cfg.run_dir)
+
+
+def _task_render(cfg) -> None:
+    from hetnet_uav.analysis.render import render_run
+
+    out = render_run(cfg.run_dir, gif=os.environ.get("UAV_HIER_RENDER_GIF", "0") == "1")
+    print(f"rendered: {out}")
+
+
+def _wrap_task(command: str, fn: Callable) -> Callable:
+    """Validate, run, and turn failures into one line (a failed sweep job is marked, not fatal)."""
+
+    def task(cfg) -> None:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+
+        from hetnet_uav.config import validate_config
+
+        multirun = HydraConfig.get().mode == RunMode.MULTIRUN
+        status_file = Path(os.getcwd()) / "job_status.json"
+        try:
+            validate_config(cfg)
+            fn(cfg)
+        except KeyboardInterrupt:
+            _err(f"uav-hier {command}: interrupted; the run is resumable with resume=true in {os.getcwd()}")
+            if command == "train":
+                status_file.write_text(json.dumps({"status": "interrupted"}))
+            raise SystemExit(130)
+        except ModuleNotFoundError as exc:
+            if not (exc.name or "").startswith("hetnet_uav"):
+                raise SystemExit(_report(exc, command))
+            _err(f"uav-hier {command}: not built yet (needs {exc.name})")
+            raise SystemExit(EXIT_NOT_BUILT)
+        except Exception as exc:  # noqa: BLE001 - the CLI boundary: one line, never a traceback
+            code = _report(exc, command)
+            if command == "train":
+                status_file.write_text(json.dumps({"status": "failed", "error": str(exc).splitlines()[0] if str(exc) else type(exc).__name__}))
+            if not multirun:
+                raise SystemExit(code)
+            return
+        if command == "train":
+            status_file.write_text(json.dumps({"status": "completed"}))
+
+    return task
+
+
+def _run_hydra(command: str, argv: List[str], fn: Callable, extra: List[str] | None = None) -> int:
+    import hydra
+
+    from hetnet_uav.cli.precheck import precheck
+    from hetnet_uav.config import conf_dir, register_configs
+
+    extra = list(extra or [])
+    problem = precheck(argv, extra)
+    if problem:
+        _err(f"uav-hier {command}: {problem}")
+        return EXIT_USER_ERROR
+    register_configs()
+    sys.argv = [f"uav-hier {command}", *argv, *extra]
+    app = hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")(_wrap_task(command, fn))
+    try:
+        app()
+    except SystemExit as exc:
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 1
+    return 0
+
+
+def _run_dir_overrides(command: str, argv: List[str]) -> List[str] | None:
+    """eval / render act on an existing run: load its config, write into it."""
+    if any(a in ("--help", "-h", "--hydra-help") for a in argv):
+        return []
+    run_dirs = [a.split("=", 1)[1] for a in argv if a.startswith("run_dir=")]
+    if not run_dirs:
+        _err(f"uav-hier {command}: run_dir=DIR is required (a run directory written by 'uav-hier train')")
+        return None
+    run_dir = Path(run_dirs[-1]).expanduser().resolve()
+    if not (run_dir / ".hydra" / "config.yaml").is_file():
+        _err(f"uav-hier {command}: run_dir={run_dir} is not a run directory (no .hydra/config.yaml)")
+        return None
+    return [f"hydra.run.dir={run_dir}", "hydra.output_subdir=null", f"hydra.job.name={command}"]
+
+
+def _cmd_hydra(command: str, argv: List[str]) -> int:
+    if command == "train":
+        return _run_hydra("train", argv, _task_train)
+    if command == "render":  # gif=true is the render command's own flag, not a config key
+        gif = [a for a in argv if a.split("=", 1)[0] == "gif"]
+        argv = [a for a in argv if a.split("=", 1)[0] != "gif"]
+        os.environ["UAV_HIER_RENDER_GIF"] = "1" if gif and gif[-1].split("=", 1)[-1].lower() in ("true", "1", "yes") else "0"
+    extra = _run_dir_overrides(command, argv)
+    if extra is None:
+        return EXIT_USER_ERROR
+    # The saved run's own overrides come first so that eval sees the trained scenario.
+    argv = _saved_overrides(argv) + [a for a in argv]
+    return _run_hydra(command, argv, _task_eval if command == "eval" else _task_render, extra)
+
+
+def _saved_overrides(argv: List[str]) -> List[str]:
+    run_dirs = [a.split("=", 1)[1] for a in argv if a.startswith("run_dir=")]
+    if not run_dirs:
+        return []
+    path = Path(run_dirs[-1]).expanduser() / ".hydra" / "overrides.yaml"
+    if not path.is_file():
+        return []
+    from omegaconf import OmegaConf
+
+    saved = [str(o) for o in OmegaConf.load(path)]
+    given = {a.split("=", 1)[0].lstrip("+~") for a in argv if "=" in a}
+    return [o for o in saved if o.split("=", 1)[0].lstrip("+~") not in given and not o.startswith(("resume=", "run_dir="))]
+
+
+# --------------------------------------------------------------------------- figures / bench
+def _cmd_figures(argv: List[str]) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="uav-hier figures", description=COMMANDS["figures"])
+    parser.add_argument("dirs", nargs="+", help="run or multirun directories")
+    parser.add_argument("--out", default=None, help="output directory (default: <first dir>/figures)")
+    parser.add_argument("--smoothing", type=int, default=None, help="moving-average window for training curves [UAV-episodes]")
+    args = parser.parse_args(argv)
+    try:
+        from hetnet_uav.analysis.figures import make_figures
+    except ModuleNotFoundError as exc:
+        _err(f"uav-hier figures: not built yet (needs {exc.name})")
+        return EXIT_NOT_BUILT
+    kwargs = {"smoothing_window": args.smoothing} if args.smoothing else {}
+    try:
+        out = make_figures(args.dirs, args.out, **kwargs)
+    except Exception as exc:  # noqa: BLE001
+        return _report(exc, "figures")
+    if isinstance(out, dict):
+        for name, path in out.items():
+            print(f"{name}: {path}")
+    else:
+        print(out)
+    return 0
+
+
+BENCH_MODULES = {
+    "sim": "hetnet_uav.sim.bench",
+    "radio": "hetnet_uav.radio.bench",
+    "env": "hetnet_uav.env.bench",
+    "train": "hetnet_uav.learn.bench",
+    "llm": "hetnet_uav.cognition.bench",
+}
+
+
+def _cmd_bench(argv: List[str]) -> int:
+    import argparse
+    import importlib
+    import inspect
+
+    parser = argparse.ArgumentParser(prog="uav-hier bench", description="Benchmarks; figures are printed, never asserted.")
+    parser.add_argument("layer", choices=sorted(BENCH_MODULES), help="what to measure")
+    parser.add_argument("--json", action="store_true", help="print the records as a JSON list on the last line")
+    parser.add_argument("--num-uavs", type=int, nargs="+", default=None, help="UAV counts M (default per benchmark)")
+    parser.add_argument("--backends", nargs="+", default=None, help="physics backends (sim)")
+    parser.add_argument("--quick", action="store_true", help="shorter measurement")
+    args = parser.parse_args(argv)
+    try:
+        module = importlib.import_module(BENCH_MODULES[args.layer])
+    except ModuleNotFoundError as exc:
+        _err(f"uav-hier bench {args.layer}: not built yet (needs {exc.name})")
+        return EXIT_NOT_BUILT
+    params = inspect.signature(module.run).parameters
+    kwargs = {}
+    if args.num_uavs is not None and "num_uavs" in params:
+        default = params["num_uavs"].default
+        kwargs["num_uavs"] = args.num_uavs[0] if isinstance(default, int) and len(args.num_uavs) == 1 else tuple(args.num_uavs)
+    if args.backends is not None and "backends" in params:
+        kwargs["backends"] = tuple(args.backends)
+    if args.quick and "quick" in params:
+        kwargs["quick"] = True
+    try:
+        records = module.run(**kwargs)
+    except Exception as exc:  # noqa: BLE001
+        return _report(exc, f"bench {args.layer}")
+    _print_records(records)
+    if args.json:
+        print(json.dumps(records))
+    return 0
+
+
+def _print_records(records: list[dict]) -> None:
+    try:
+        from rich.console import Console
+        from rich.table import Table
+
+        table = Table(title="uav-hier bench")
+        for col in ("bench", "backend", "num_uavs", "value", "unit"):
+            table.add_column(col, justify="right" if col in ("num_uavs", "value") else "left")
+        for r in records:
+            v = r.get("value")
+            table.add_row(str(r.get("bench")), str(r.get("backend")), str(r.get("num_uavs")),
+                          f"{v:,.1f}" if isinstance(v, (int, float)) else str(v), str(r.get("unit")))
+        Console(stderr=False).print(table)
+    except ImportError:  # pragma: no cover
+        for r in records:
+            print(r)
+
+
+# --------------------------------------------------------------------------- entry point
+def main(argv: List[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(USAGE)
+        return 0 if argv else EXIT_USER_ERROR
+    if argv[0] in ("--version", "-V"):
+        print(f"uav-hier {__version__}")
+        return 0
+    command, rest = argv[0], argv[1:]
+    if command not in COMMANDS:
+        _err(f"uav-hier: unknown command '{command}'; allowed: {', '.join(COMMANDS)}")
+        return EXIT_USER_ERROR
+    if command in ("train", "eval", "render"):
+        return _cmd_hydra(command, rest)
+    if command == "figures":
+        return _cmd_figures(rest)
+    return _cmd_bench(rest)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
