@@ -1,0 +1,19 @@
+# @package _global_
+# Fig. 3a (and 3b): training curves of the three methods at M = 20 UAVs, B = 4 TBSs.
+#   uav-hier train -m +exp=fig3a              -> 3 methods x 3 seeds = 9 jobs (joblib launcher, hydra/launcher=local)
+#   uav-hier train -m +exp=fig3a seed=0,1,2,3,4     (command-line sweeps replace these lists)
+#   uav-hier figures multirun/fig3a/<date>/<time>
+defaults:
+  - override /hydra/launcher: local
+
+scenario:
+  num_uavs: 20            # M
+  num_tbs: 4              # B
+
+hydra:
+  sweep:
+    dir: multirun/fig3a/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweeper:
+    params:
+      method: ddqn,envelope,hier_llm
+      seed: 0,1,2

@@ -1,0 +1,17 @@
+# @package _global_
+# Fig. 3d: handover probability vs number of UAVs M = 5 ... 30, at B = 4 TBSs.
+#   uav-hier train -m +exp=fig3d      -> 3 methods x 6 UAV counts x 3 seeds = 54 jobs
+defaults:
+  - override /hydra/launcher: local
+
+scenario:
+  num_tbs: 4              # B
+
+hydra:
+  sweep:
+    dir: multirun/fig3d/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweeper:
+    params:
+      method: ddqn,envelope,hier_llm
+      scenario.num_uavs: 5,10,15,20,25,30
+      seed: 0,1,2

@@ -1,0 +1,4 @@
+# @package _global_
+# M = 20 UAVs (Table I sweeps M over {5, 10, 15, 20, 25, 30}). uav-hier train +exp=m20
+scenario:
+  num_uavs: 20

@@ -1,0 +1,4 @@
+# @package _global_
+# B = 5 TBSs (Fig. 3c sweeps B over 0 ... 8; Table I default B = 4). uav-hier train +exp=tbs5
+scenario:
+  num_tbs: 5
