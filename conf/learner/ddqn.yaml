@@ -2,7 +2,7 @@
 name: ddqn
 learning_rate: 1.0e-4        # DDQN learning rate
 gamma: 0.99                  # gamma_d, discount factor
-target_update_interval: 500  # target update frequency [steps]
+target_update_interval: 500  # target update frequency [steps]; counted in UAV transitions (SB3: every 500 // M vector steps)
 buffer_size: 200000
 batch_size: 128
 learning_starts: 2000

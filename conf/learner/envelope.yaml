@@ -8,3 +8,5 @@ num_sample_weights: 4
 homotopy_initial: 0.0
 homotopy_final: 1.0
 homotopy_fraction: 0.5
+double_q: true               # online network picks (a', w'), target network evaluates
+train_preferences: sample    # each UAV flight acts with w ~ uniform on the simplex (Yang et al.)

@@ -31,3 +31,5 @@ class LearnerConfig:
     homotopy_initial: float = bounded(0.0, ge=0.0, le=1.0)
     homotopy_final: float = bounded(1.0, ge=0.0, le=1.0)
     homotopy_fraction: float = bounded(0.5, ge=0.0, le=1.0)
+    double_q: bool = True  # envelope target: online net picks (a', w'), target net evaluates
+    train_preferences: str = bounded("sample", choices=["sample", "fixed"])  # per-flight w ~ U(simplex), or alpha

@@ -22,3 +22,6 @@ class TrainConfig:
     tensorboard: bool = True
     device: str = "cpu"
     torch_threads: int = bounded(1, ge=1)
+    log_every_s: float = bounded(10.0, gt=0.0)  # wall-clock interval of plain progress lines
+    save_replay_buffer: bool = False  # also checkpoint the replay buffer (large) for an exact resume
+    eval_trajectory: bool = True  # write eval_trajectory.npz for the first eval seed

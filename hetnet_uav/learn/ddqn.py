@@ -1,0 +1,89 @@
+"""Double DQN on stable-baselines3 (paper Section IV-C; van Hasselt et al., AAAI 2016).
+
+:class:`DoubleDQN` is SB3's :class:`~stable_baselines3.DQN` (policy, replay buffer,
+epsilon-greedy schedule, logger, callbacks, ``save``/``load`` ``.zip``) with one change:
+the TD target lets the *online* network choose the next action and the *target*
+network evaluate it,
+
+    y = r + gamma_d * (1 - d) * Q_target(s', argmax_a Q_online(s', a)),
+
+instead of vanilla DQN's ``r + gamma_d (1 - d) max_a Q_target(s', a)``.
+
+With a VecEnv of ``n_envs`` slots (one per UAV, parameter sharing) SB3 counts
+``target_update_interval`` in *transitions*: the target network is copied every
+``target_update_interval // n_envs`` vector steps. We keep that convention, so Table I's
+"500 steps" means 500 UAV transitions (see docs/modeling/learn.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch as th
+from stable_baselines3 import DQN
+from torch.nn import functional as F
+
+from .exploration import epsilon_greedy
+
+
+def double_dqn_target(
+    rewards: th.Tensor,
+    dones: th.Tensor,
+    discounts: th.Tensor | float,
+    next_q_online: th.Tensor,
+    next_q_target: th.Tensor,
+) -> th.Tensor:
+    """The Double-DQN TD target.
+
+    :param rewards: ``(B, 1)`` scalar rewards.
+    :param dones: ``(B, 1)`` 1.0 where the episode terminated (not truncated).
+    :param discounts: gamma_d, a float or ``(B, 1)`` tensor (n-step replay).
+    :param next_q_online: ``(B, A)`` online-network Q(s', .), used only for the argmax.
+    :param next_q_target: ``(B, A)`` target-network Q(s', .), evaluates the chosen action.
+    :return: ``(B, 1)`` targets.
+    """
+    next_actions = next_q_online.argmax(dim=1, keepdim=True)
+    next_q = th.gather(next_q_target, dim=1, index=next_actions)
+    return rewards + (1.0 - dones) * discounts * next_q
+
+
+class DoubleDQN(DQN):
+    """SB3 DQN with the Double-DQN target; every constructor argument is SB3's.
+
+    One network is shared by all VecEnv slots (UAVs): each UAV transition goes into the
+    same replay buffer.
+    """
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
+        """Greedy actions ``(n,)``; with ``deterministic=False`` each slot explores with
+        probability ``exploration_rate`` on its own (SB3 draws one coin per batch)."""
+        action, state = self.policy.predict(observation, state, episode_start, deterministic=True)
+        if not deterministic:
+            action = epsilon_greedy(action, self.exploration_rate, int(self.action_space.n))
+        return action, state
+
+    def compute_target(self, replay_data) -> th.Tensor:
+        """Double-DQN target ``(B, 1)`` for a replay batch (no gradient)."""
+        discounts = replay_data.discounts if getattr(replay_data, "discounts", None) is not None else self.gamma
+        with th.no_grad():
+            next_q_online = self.q_net(replay_data.next_observations)
+            next_q_target = self.q_net_target(replay_data.next_observations)
+            return double_dqn_target(replay_data.rewards, replay_data.dones, discounts, next_q_online, next_q_target)
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        """``gradient_steps`` Huber-loss updates on replay batches (SB3's loop, Double-DQN target)."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        losses = []
+        for _ in range(gradient_steps):
+            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            target_q_values = self.compute_target(replay_data)
+            current_q_values = th.gather(self.q_net(replay_data.observations), dim=1, index=replay_data.actions.long())
+            loss = F.smooth_l1_loss(current_q_values, target_q_values)
+            losses.append(loss.item())
+            self.policy.optimizer.zero_grad()
+            loss.backward()
+            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+            self.policy.optimizer.step()
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/loss", float(np.mean(losses)))
