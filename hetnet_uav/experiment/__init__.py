@@ -1,0 +1,1 @@
+"""The experiment runner: build from config, train, evaluate, write CSVs and checkpoints."""

@@ -1,0 +1,1 @@
+"""Learners: Double DQN on stable-baselines3 and Envelope MORL."""
