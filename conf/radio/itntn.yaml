@@ -1,6 +1,7 @@
 # The ITNTN (Table I, "ITNTN Communication Parameters").
 tbs:
-  layout: grid
+  layout: grid               # grid | ring | random (seeded), see docs/modeling/radio.md
+  ring_radius_fraction: 0.6  # ring layout: radius as a fraction of half the shorter side
   mast_height_m: 25.0
   carrier_hz: 2.1e9          # TBS carrier frequency, 2.1 GHz
   bandwidth_hz: ${radio.haps.bandwidth_hz}  # B_c, same per node
@@ -24,12 +25,16 @@ channel:
   los_model: al_hourani
   los_a: 9.61                # urban
   los_b: 0.16
+  los_decorrelation_m: 50.0  # LoS-state correlation distance (3GPP TR 38.901, 7.6.3, UMa)
   rician_k_db: 15.0          # Rician LoS factor K [dB]
   fading: true
   fading_correlation: 0.9
   noise_psd_dbm_hz: -174.0   # N_0, noise power spectral density [dBm/Hz]
-cross_tier_interference: false
+cross_tier_interference: false   # true: TBS and HAPS tiers share spectrum and interfere
+interference_from: all           # all: full-buffer co-channel nodes; loaded: only nodes serving >= 1 UAV
 bandwidth_sharing: equal
 admission: soft
 handover_penalty_mbps: 5.0   # gamma, handover penalty coefficient
-handover_interruption_s: 0.0
+handover_interruption_s: 0.0     # link outage after a handover [s] (0 = penalty gamma only)
+out_of_airspace: raise           # raise | clip
+use_numba: true                  # compiled step kernels; false = numpy reference path (same results)

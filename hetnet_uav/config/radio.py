@@ -12,6 +12,7 @@ class TBSConfig:
     """Terrestrial base stations."""
 
     layout: str = bounded(choices=["grid", "ring", "random"])
+    ring_radius_fraction: float = bounded(gt=0.0, le=1.0)  # ring layout: radius / half the shorter side
     mast_height_m: float = bounded(ge=0.0)
     carrier_hz: float = bounded(gt=0.0)
     bandwidth_hz: float = bounded(gt=0.0)  # B_c
@@ -45,6 +46,7 @@ class ChannelConfig:
     los_model: str = bounded(choices=["al_hourani", "always_los"])
     los_a: float = bounded(gt=0.0)  # sigmoid parameter a (environment)
     los_b: float = bounded(gt=0.0)  # sigmoid parameter b (environment)
+    los_decorrelation_m: float = bounded(gt=0.0)  # LoS-state memory: rho = exp(-|dx| / d_corr) per step
     rician_k_db: float = bounded(ge=-50.0, le=50.0)  # K on LoS links
     fading: bool = True
     fading_correlation: float = bounded(ge=0.0, lt=1.0)  # AR(1) coefficient per control step
@@ -59,7 +61,10 @@ class RadioConfig:
     haps: HAPSConfig = field(default_factory=HAPSConfig)
     channel: ChannelConfig = field(default_factory=ChannelConfig)
     cross_tier_interference: bool = False
+    interference_from: str = bounded(choices=["all", "loaded"])  # which co-channel nodes transmit
     bandwidth_sharing: str = bounded(choices=["equal", "full"])
     admission: str = bounded(choices=["soft", "hard"])
     handover_penalty_mbps: float = bounded(ge=0.0)  # gamma in WR = R - gamma * I_HO
     handover_interruption_s: float = bounded(ge=0.0)
+    out_of_airspace: str = bounded(choices=["raise", "clip"])  # position outside the airspace box
+    use_numba: bool = True  # compiled step kernels (false: the numpy reference path)
