@@ -3,27 +3,35 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Any, Dict, Optional
 
 from .fields import bounded
 
 
 @dataclass
 class LLMBackendConfig:
-    """One LLM backend (edge or HAPS)."""
+    """One LLM backend (edge or HAPS tier).
+
+    ``rule`` is an offline, deterministic rule-based stand-in (not an LLM); ``openai`` any
+    OpenAI-compatible chat-completions server; ``replay`` a recorded ``llm_transcript.jsonl``.
+    """
 
     backend: str = bounded(choices=["rule", "openai", "replay"])
     model: str = ""
     base_url: str = "http://127.0.0.1:8000/v1"
-    api_key_env: str = "OPENAI_API_KEY"
+    api_key_env: str = "OPENAI_API_KEY"  # env var holding the key; a dummy key when unset
     temperature: float = bounded(0.0, ge=0.0, le=2.0)
     max_tokens: int = bounded(64, ge=1)
-    timeout_s: float = bounded(30.0, gt=0.0)
-    max_retries: int = bounded(2, ge=0)
-    max_concurrency: int = bounded(32, ge=1)
-    structured_output: bool = False
+    timeout_s: float = bounded(30.0, gt=0.0)  # per HTTP attempt [s]
+    max_retries: int = bounded(2, ge=0)  # on 429, 5xx, timeouts, connection errors
+    retry_backoff_s: float = bounded(0.5, ge=0.0)  # first back-off; doubles per retry [s]
+    max_concurrency: int = bounded(32, ge=1)  # requests in flight at once
+    structured_output: bool = False  # response_format json_schema (vLLM, SGLang, OpenAI)
+    system_prompt: Optional[str] = None  # optional system message before the prompt
+    extra_body: Dict[str, Any] = field(default_factory=dict)  # e.g. chat_template_kwargs
     transcript: Optional[str] = None  # replay: path of a recorded llm_transcript.jsonl
     on_missing: str = bounded("error", choices=["error", "fallback"])  # replay miss
+    rule_example_blend: float = bounded(0.5, ge=0.0, le=1.0)  # rule: weight of few-shot mean
 
 
 @dataclass
@@ -44,7 +52,7 @@ class CognitionConfig:
     t_cloud_s: float = bounded(ge=0.0)  # t_cloud, HAPS inference + transmission latency
     rho_thresh: float = bounded()  # reflection trigger threshold on interval reward
     memory_k: int = bounded(ge=0, le=100)  # K few-shot examples
-    memory_size: int = bounded(ge=1)
+    memory_size: int = bounded(ge=1)  # D^m capacity per UAV [experiences]
     trigger: str = bounded(choices=["threshold", "always"])
     latency_mode: str = bounded(choices=["modeled", "measured"])
     on_late: str = bounded(choices=["wait", "apply_late", "drop"])
@@ -53,6 +61,8 @@ class CognitionConfig:
     target_near_m: float = bounded(gt=0.0)
     target_far_m: float = bounded(gt=0.0)
     haps_near_quota_fraction: float = bounded(gt=0.0, le=1.0)
+    write_transcript: bool = True  # llm_transcript.jsonl in the run directory
+    wait_margin_s: float = bounded(5.0, ge=0.0)  # on_late=wait: extra wall time before giving up
 
 
 @dataclass

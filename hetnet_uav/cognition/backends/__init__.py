@@ -1,0 +1,35 @@
+"""LLM backends of the cognitive tiers: ``rule`` (offline stand-in, not an LLM),
+``openai`` (any OpenAI-compatible server), ``replay`` (a recorded transcript)."""
+
+from __future__ import annotations
+
+from .base import Completion, LLMBackend, Request
+from .openai_backend import OpenAIBackend
+from .replay import ReplayBackend, ReplayMissError
+from .rule import RuleEdgeBackend, RuleHapsBackend
+
+
+def make_backend(backend_cfg, tier: str, cognition_cfg=None) -> LLMBackend:
+    """The backend of one tier from ``llm.edge`` / ``llm.haps``.
+
+    :param tier: ``"edge"`` or ``"haps"``
+    """
+    if tier not in ("edge", "haps"):
+        raise ValueError(f"tier must be 'edge' or 'haps', got {tier!r}")
+    kind = backend_cfg.backend
+    if kind == "rule":
+        if tier == "edge":
+            return RuleEdgeBackend(float(backend_cfg.get("rule_example_blend", 0.5)), backend_cfg.model or "rule-edge")
+        frac = float(cognition_cfg.haps_near_quota_fraction) if cognition_cfg is not None else 0.8
+        return RuleHapsBackend(frac, backend_cfg.model or "rule-haps")
+    if kind == "openai":
+        return OpenAIBackend.from_config(backend_cfg)
+    if kind == "replay":
+        if not backend_cfg.get("transcript"):
+            raise ValueError(f"llm.{tier}.transcript must name a recorded llm_transcript.jsonl for backend=replay")
+        return ReplayBackend(backend_cfg.transcript, tier, backend_cfg.get("on_missing", "error"))
+    raise ValueError(f"llm.{tier}.backend={kind!r} is not allowed; allowed: 'rule', 'openai', 'replay'")
+
+
+__all__ = ["Completion", "LLMBackend", "Request", "OpenAIBackend", "ReplayBackend", "ReplayMissError",
+           "RuleEdgeBackend", "RuleHapsBackend", "make_backend"]

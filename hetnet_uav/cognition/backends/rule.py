@@ -1,0 +1,135 @@
+"""Rule-based stand-in for the two LLM tiers. NOT an LLM.
+
+It reads the same prompt text an LLM would get (no side channel to the simulator) and
+answers in the same format, deterministically, so runs without a model server exercise
+the whole cognitive path.
+
+Edge mapping (α1 transit, α2 network, α3 safety), from the prompt's descriptors:
+
+=====================  ==========================  =====================
+neighbour zone          link                        weights
+=====================  ==========================  =====================
+Critical                any                         (0.1, 0.1, 0.8)
+Warning                 any                         (0.2, 0.1, 0.7)  (the paper's example)
+Safe                    Hand-over                   (0.3, 0.5, 0.2)
+Safe                    Degraded                    (0.4, 0.4, 0.2)
+Safe                    Stable, target Near         (0.5, 0.3, 0.2)
+Safe                    Stable, target Approaching  (0.7, 0.1, 0.2)
+Safe                    Stable, target Far          (0.7, 0.1, 0.2)
+=====================  ==========================  =====================
+
+Few-shot examples whose (neighbour, link) descriptors equal the current ones are averaged
+and blended in: ``w = (1 - β) w_table + β mean(w_examples)`` with β = ``rule_example_blend``.
+The answer is ``[w1, w2, w3]`` with two decimals.
+
+HAPS rules, from the prompt's load numbers (f = ``cognition.haps_near_quota_fraction``):
+the HAPS is *congested* when its load n_H >= Q_H or its backhaul in use >= f·C_max; a TBS
+is *near quota* when n_c >= f·Q_c. Zone z of TBS c: **Offload** when c is near quota, the
+zone holds UAVs and some other node is not near quota; **Recall** when the HAPS is
+congested, c is not near quota and the zone holds UAVs; **Idle** otherwise.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from ..prompts import DIRECTIVES, format_weights
+from ..semantics import LINK_STATES, NEIGHBOUR_ZONES, TARGET_STATES
+from .base import Completion, LLMBackend, Request
+
+_TARGET = re.compile(r"Distance to target is (Far|Approaching|Near)\.")
+_NEIGHBOUR = re.compile(r"Neighbor UAV-\d+ is in the (Safe|Warning|Critical) zone|No neighbor UAV is within")
+_LINK = re.compile(r"Network link to \S+ is (Stable|Degraded|Hand-over)\.")
+_EXAMPLE = re.compile(r"When Neighbor was (Safe|Warning|Critical) and Link was (Stable|Degraded|Hand-over), "
+                      r"optimal weights were \(([^)]*)\)")
+_LOADS = re.compile(r"Node loads \(associated UAVs / quota\): ([^\n]*?)\. HAPS backhaul")
+_LOAD_ITEM = re.compile(r"(\S+) (\d+)/(\d+)")
+_BACKHAUL = re.compile(r"HAPS backhaul in use: ([0-9.]+) of ([0-9.]+) Mbps")
+_ZONE_ITEM = re.compile(r"Z(\d+) \((?:home (\S+)|no TBS)\) (\d+)")
+_ZONES = re.compile(r"UAVs per zone: ([^\n]*)\.")
+
+EDGE_TABLE = {  # (neighbour zone, link, target) -> weights; None = any
+    ("Critical", None, None): (0.1, 0.1, 0.8),
+    ("Warning", None, None): (0.2, 0.1, 0.7),
+    ("Safe", "Hand-over", None): (0.3, 0.5, 0.2),
+    ("Safe", "Degraded", None): (0.4, 0.4, 0.2),
+    ("Safe", "Stable", "Near"): (0.5, 0.3, 0.2),
+    ("Safe", "Stable", "Approaching"): (0.7, 0.1, 0.2),
+    ("Safe", "Stable", "Far"): (0.7, 0.1, 0.2),
+}
+
+
+def table_weights(neighbour: str, link: str, target: str) -> np.ndarray:
+    """The edge table above for one descriptor triple."""
+    for (n, l, t), w in EDGE_TABLE.items():
+        if n == neighbour and l in (None, link) and t in (None, target):
+            return np.asarray(w, dtype=float)
+    raise ValueError(f"no rule for neighbour={neighbour!r}, link={link!r}, target={target!r}")
+
+
+class RuleEdgeBackend(LLMBackend):
+    """Rule-based stand-in for the edge LLM (see module doc)."""
+
+    name = "rule"
+
+    def __init__(self, example_blend: float = 0.5, model: str = "rule-edge"):
+        if not 0.0 <= example_blend <= 1.0:
+            raise ValueError(f"rule_example_blend must be in [0, 1], got {example_blend}")
+        self.blend, self.model = float(example_blend), model
+
+    def answer(self, prompt: str) -> str:
+        t, n, l = _TARGET.search(prompt), _NEIGHBOUR.search(prompt), _LINK.search(prompt)
+        if t is None or n is None or l is None:
+            return "I cannot read the current state."
+        target, link = t.group(1), l.group(1)
+        neighbour = n.group(1) or "Safe"
+        assert neighbour in NEIGHBOUR_ZONES and link in LINK_STATES and target in TARGET_STATES
+        w = table_weights(neighbour, link, target)
+        same = [ex for ex in _EXAMPLE.findall(prompt) if ex[0] == neighbour and ex[1] == link]
+        if same and self.blend > 0.0:
+            mean = np.mean([[float(x) for x in ex[2].split(",")] for ex in same], axis=0)
+            w = (1.0 - self.blend) * w + self.blend * mean
+        w = np.round(w / w.sum(), 2)
+        return format_weights(w, brackets="[]")
+
+    def complete(self, request: Request) -> Completion:
+        return Completion(self.answer(request.prompt))
+
+
+class RuleHapsBackend(LLMBackend):
+    """Rule-based stand-in for the HAPS meta-controller LLM (see module doc)."""
+
+    name = "rule"
+
+    def __init__(self, near_quota_fraction: float = 0.8, model: str = "rule-haps"):
+        if not 0.0 < near_quota_fraction <= 1.0:
+            raise ValueError(f"haps_near_quota_fraction must be in (0, 1], got {near_quota_fraction}")
+        self.f, self.model = float(near_quota_fraction), model
+
+    def answer(self, prompt: str) -> str:
+        loads_m, back_m, zones_m = _LOADS.search(prompt), _BACKHAUL.search(prompt), _ZONES.search(prompt)
+        if loads_m is None or back_m is None or zones_m is None:
+            return "I cannot read the meta-observation."
+        loads = {name: (int(n), int(q)) for name, n, q in _LOAD_ITEM.findall(loads_m.group(1))}
+        used, cap = float(back_m.group(1)), float(back_m.group(2))
+        zones = _ZONE_ITEM.findall(zones_m.group(1))
+        near = {name: n >= self.f * q for name, (n, q) in loads.items()}
+        haps_n, haps_q = loads.get("HAPS", (0, 1))
+        haps_congested = haps_n >= haps_q or used >= self.f * cap
+        lines = []
+        for k, node, count in zones:
+            directive = "Idle"
+            if node and node in loads and int(count) > 0:
+                others_free = any(not v for name, v in near.items() if name != node)
+                if near[node] and others_free:
+                    directive = "Offload"
+                elif haps_congested and not near[node]:
+                    directive = "Recall"
+            assert directive in DIRECTIVES
+            lines.append(f"Z{k}: {directive}")
+        return "\n".join(lines)
+
+    def complete(self, request: Request) -> Completion:
+        return Completion(self.answer(request.prompt))

@@ -1,0 +1,102 @@
+"""Few-shot memory D^m of every edge agent (paper Sec. IV-D), as ring buffers over UAVs.
+
+An experience is (kinematic state, semantic state, weights used, outcome over the
+following reflection interval). It is written in two halves: :meth:`FewShotMemory.open`
+at a reflection tick (state and weights in force), :meth:`FewShotMemory.close` at the next
+tick (outcome = the UAV's scalarized reward summed over the interval, and whether it
+crashed). An experience is *successful* when the UAV did not crash during the interval and
+its outcome is at least rho_thresh (it would not have triggered a reflection itself).
+
+Retrieval: the K successful experiences nearest in Euclidean distance to the current
+kinematic state, nearest first. All operations are vectorized over UAVs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class FewShotMemory:
+    """Per-UAV ring buffers.
+
+    :param num_uavs: M
+    :param capacity: experiences kept per UAV (oldest overwritten)
+    :param kin_dim: length of the kinematic state vector
+    """
+
+    def __init__(self, num_uavs: int, capacity: int, kin_dim: int = 6):
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        self.num_uavs, self.capacity, self.kin_dim = int(num_uavs), int(capacity), int(kin_dim)
+        m, c = self.num_uavs, self.capacity
+        self.kin = np.zeros((m, c, kin_dim))
+        self.neighbour_zone = np.zeros((m, c), dtype=np.int8)
+        self.link_state = np.zeros((m, c), dtype=np.int8)
+        self.target_state = np.zeros((m, c), dtype=np.int8)
+        self.weights = np.zeros((m, c, 3))
+        self.outcome = np.full((m, c), np.nan)
+        self.success = np.zeros((m, c), dtype=bool)
+        self.valid = np.zeros((m, c), dtype=bool)  # closed experiences
+        self.count = np.zeros(m, dtype=np.int64)  # experiences ever opened
+        self._open_slot = np.full(m, -1, dtype=np.int64)  # slot awaiting its outcome
+
+    def open(self, idx: np.ndarray, kin: np.ndarray, neighbour_zone: np.ndarray, link_state: np.ndarray,
+             target_state: np.ndarray, weights: np.ndarray) -> None:
+        """Start experiences for UAVs ``idx`` (k,): kinematic state (k, D), codes (k,), weights (k, 3)."""
+        idx = np.asarray(idx, dtype=np.int64)
+        if idx.size == 0:
+            return
+        slot = self.count[idx] % self.capacity
+        self.kin[idx, slot] = kin
+        self.neighbour_zone[idx, slot] = neighbour_zone
+        self.link_state[idx, slot] = link_state
+        self.target_state[idx, slot] = target_state
+        self.weights[idx, slot] = weights
+        self.valid[idx, slot] = False
+        self.success[idx, slot] = False
+        self.outcome[idx, slot] = np.nan
+        self._open_slot[idx] = slot
+        self.count[idx] += 1
+
+    def close(self, outcome: np.ndarray, crashed: np.ndarray, rho_thresh: float) -> None:
+        """Give every open experience its outcome: ``outcome`` (M,) interval reward,
+        ``crashed`` (M,) bool crash during the interval."""
+        has = self._open_slot >= 0
+        if not has.any():
+            return
+        idx = np.flatnonzero(has)
+        slot = self._open_slot[idx]
+        out = np.asarray(outcome, dtype=float)[idx]
+        self.outcome[idx, slot] = out
+        self.success[idx, slot] = (~np.asarray(crashed, dtype=bool)[idx]) & (out >= rho_thresh)
+        self.valid[idx, slot] = True
+        self._open_slot[idx] = -1
+
+    def retrieve(self, idx: np.ndarray, kin: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """The ``k`` nearest successful experiences of UAVs ``idx`` (R,) to ``kin`` (R, D).
+
+        :return: ``(slots (R, k) int, found (R, k) bool)``; slots are nearest first and
+            index this memory's per-UAV buffers (``self.weights[idx[r], slots[r, j]]``).
+        """
+        idx = np.asarray(idx, dtype=np.int64)
+        r = idx.size
+        k = min(int(k), self.capacity)
+        if r == 0 or k <= 0:
+            return np.zeros((r, 0), dtype=np.int64), np.zeros((r, 0), dtype=bool)
+        diff = self.kin[idx] - np.asarray(kin, dtype=float)[:, None, :]
+        dist = np.einsum("rcd,rcd->rc", diff, diff)
+        usable = self.valid[idx] & self.success[idx]
+        dist = np.where(usable, dist, np.inf)
+        if k < self.capacity:
+            part = np.argpartition(dist, k - 1, axis=1)[:, :k]
+        else:
+            part = np.broadcast_to(np.arange(self.capacity), (r, self.capacity)).copy()
+        part_d = np.take_along_axis(dist, part, axis=1)
+        order = np.argsort(part_d, axis=1, kind="stable")
+        slots = np.take_along_axis(part, order, axis=1)
+        found = np.isfinite(np.take_along_axis(part_d, order, axis=1))
+        return slots, found
+
+    def num_successful(self) -> np.ndarray:
+        """(M,) successful experiences stored per UAV."""
+        return (self.valid & self.success).sum(axis=1)

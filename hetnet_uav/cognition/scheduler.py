@@ -1,0 +1,302 @@
+"""Timescales and latency of the LLM calls in simulated time (paper Sec. V-A).
+
+Latency in control steps: an answer requested at step k (simulated time k·dt) takes effect
+at step ``k + n`` with ``n = ceil(latency / dt)``. The quotient is computed with a tolerance
+of 1e-9 steps because floating point makes exact multiples look fractional
+(``2.55 / 0.05 = 50.99999999999999``, ``0.6 / 0.05 = 11.999999999999998``): ``n =
+ceil(latency / dt - 1e-9)``. With Table I, t_edge = 0.6 s gives n = 12 and t_cloud = 2.55 s
+gives n = 51 (2.55 s is exactly 51 steps; were it 2.53 s it would round *up* to 51 as well,
+so that an answer never acts earlier than its latency allows).
+
+"Takes effect at step k + n" means: once the environment has advanced n steps after the
+request, the new weights / directive are set, so the transition that starts at step k + n
+is the first one governed by them.
+
+Latency modes:
+
+- ``modeled``: n from the configured latency (t_edge, t_cloud). A real backend's answer
+  that is not back at step k + n is handled by ``on_late``: ``wait`` blocks the simulation
+  until it is (up to the backend's timeout budget + ``wait_margin_s``), ``apply_late``
+  applies it at the first step it is found back, ``drop`` discards it (a counted failure).
+- ``measured``: n from the measured wall-clock latency L of the call (replay: the recorded
+  one). While a call is outstanding the simulation does not run ahead of the wall clock
+  by more than the call's age (it waits just enough), so the answer lands exactly at
+  ``k + ceil(L / dt)``.
+
+All requests of a tick are submitted at once and run concurrently on one background event
+loop (bounded by each backend's ``max_concurrency``); the simulation waits only when an
+answer is due and not back. Synchronous backends (rule, replay) answer inline.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from .backends.base import Completion, LLMBackend, Request
+from .backends.replay import ReplayMissError
+
+STEP_TOLERANCE = 1e-9
+
+
+def delay_steps(latency_s: float, dt_s: float) -> int:
+    """Control steps until an answer with this latency takes effect: ceil(latency/dt − 1e-9)."""
+    if dt_s <= 0:
+        raise ValueError(f"dt_s must be > 0, got {dt_s}")
+    if latency_s < 0 or not math.isfinite(latency_s):
+        raise ValueError(f"latency_s must be finite and >= 0, got {latency_s}")
+    return max(0, math.ceil(latency_s / dt_s - STEP_TOLERANCE))
+
+
+def interval_steps(interval_s: float, dt_s: float) -> int:
+    """Control steps per reflection interval (T_LLM / dt, T_HAPS / dt), rounded to nearest."""
+    n = int(round(interval_s / dt_s))
+    if n < 1 or abs(n * dt_s - interval_s) > 1e-6 * max(1.0, interval_s):
+        raise ValueError(f"interval {interval_s} s is not a whole number of control steps of {dt_s} s")
+    return n
+
+
+class BackgroundLoop:
+    """An asyncio event loop on a daemon thread, for the asynchronous backends."""
+
+    def __init__(self) -> None:
+        self.loop = asyncio.new_event_loop()
+        self._thread = threading.Thread(target=self._run, name="hetnet-llm-loop", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        asyncio.set_event_loop(self.loop)
+        self.loop.run_forever()
+
+    def submit(self, coro) -> concurrent.futures.Future:
+        return asyncio.run_coroutine_threadsafe(coro, self.loop)
+
+    def close(self, backends=()) -> None:
+        if not self.loop.is_running():
+            return
+        for b in backends:
+            try:
+                self.submit(b.aclose()).result(timeout=5.0)
+            except Exception:  # noqa: BLE001 - shutting down
+                pass
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self._thread.join(timeout=5.0)
+        if not self._thread.is_alive():
+            self.loop.close()
+
+
+@dataclass
+class Ticket:
+    """One outstanding call."""
+
+    request: Request
+    request_step: int
+    submit_wall_s: float
+    future: Optional[concurrent.futures.Future] = None
+    completion: Optional[Completion] = None
+    due_step: Optional[int] = None
+    stale: bool = False
+    late: bool = False
+    extra: dict = field(default_factory=dict)
+
+    def done(self) -> bool:
+        return self.completion is not None or (self.future is not None and self.future.done())
+
+    def get(self, timeout: Optional[float] = 0.0) -> Optional[Completion]:
+        """The completion, waiting up to ``timeout`` s (None: forever); None if not back."""
+        if self.completion is None and self.future is not None:
+            try:
+                self.completion = self.future.result(timeout=timeout)
+            except concurrent.futures.TimeoutError:
+                return None
+            except concurrent.futures.CancelledError:
+                self.completion = Completion(None, "cancelled", time.perf_counter() - self.submit_wall_s)
+            except Exception as exc:  # noqa: BLE001 - a backend bug must not crash the run
+                self.completion = Completion(None, f"{type(exc).__name__}: {exc}",
+                                             time.perf_counter() - self.submit_wall_s)
+        return self.completion
+
+
+@dataclass
+class Resolution:
+    """A call whose fate is decided at ``step``: ``status`` is ``apply`` (completion to
+    parse and apply), ``late_dropped``, ``timeout``, ``discarded`` or ``unresolved``."""
+
+    ticket: Ticket
+    completion: Optional[Completion]
+    status: str
+    step: int
+
+
+class CallScheduler:
+    """Submits one tier's calls and decides, step by step, which answers take effect.
+
+    :param backend: the tier's backend
+    :param latency_s: modeled latency (t_edge or t_cloud) [s]
+    :param dt_s: control period T_fast [s]
+    :param mode: ``modeled`` or ``measured``
+    :param on_late: ``wait``, ``apply_late`` or ``drop`` (modeled mode)
+    :param loop: event loop for asynchronous backends (required if the backend is async)
+    :param wait_timeout_s: longest wall time to wait for one answer before a ``timeout``
+    """
+
+    def __init__(self, backend: LLMBackend, latency_s: float, dt_s: float, mode: str = "modeled",
+                 on_late: str = "wait", loop: Optional[BackgroundLoop] = None, wait_timeout_s: float = 60.0):
+        if mode not in ("modeled", "measured"):
+            raise ValueError(f"latency_mode must be 'modeled' or 'measured', got {mode!r}")
+        if on_late not in ("wait", "apply_late", "drop"):
+            raise ValueError(f"on_late must be 'wait', 'apply_late' or 'drop', got {on_late!r}")
+        if backend.is_async and loop is None:
+            raise ValueError("an asynchronous backend needs a BackgroundLoop")
+        self.backend, self.dt_s, self.mode, self.on_late, self.loop = backend, float(dt_s), mode, on_late, loop
+        self.latency_steps = delay_steps(latency_s, dt_s)
+        self.wait_timeout_s = float(wait_timeout_s)
+        self.pending: list[Ticket] = []
+        self._busy: set[int] = set()
+        self._next_due = math.inf  # modeled mode: earliest due step of a pending call
+        self.wait_wall_s = 0.0  # wall time the simulation spent waiting for answers
+
+    def busy(self, caller: int) -> bool:
+        return caller in self._busy
+
+    def busy_mask(self, num_callers: int) -> np.ndarray:
+        mask = np.zeros(num_callers, dtype=bool)
+        if self._busy:
+            ids = np.fromiter((c for c in self._busy if 0 <= c < num_callers), dtype=np.int64)
+            mask[ids] = True
+        return mask
+
+    def submit(self, requests: list[Request], step: int) -> list[Ticket]:
+        """Send all requests of this tick at once; returns their tickets."""
+        tickets = []
+        for req in requests:
+            t = Ticket(req, int(step), time.perf_counter())
+            if self.backend.is_async:
+                t.future = self.loop.submit(self.backend.acomplete(req))
+            else:
+                try:
+                    c = self.backend.complete(req)
+                except ReplayMissError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - never crash the run
+                    c = Completion(None, f"{type(exc).__name__}: {exc}")
+                t.completion = Completion(c.text, c.error, time.perf_counter() - t.submit_wall_s, c.attempts,
+                                          c.recorded_latency_s, c.recorded_delay_steps)
+            if t.completion is not None and t.completion.recorded_delay_steps is not None:
+                t.due_step = t.request_step + int(t.completion.recorded_delay_steps)  # replay: as recorded
+                self._next_due = min(self._next_due, t.due_step)
+            elif self.mode == "modeled":
+                t.due_step = t.request_step + self.latency_steps
+                self._next_due = min(self._next_due, t.due_step)
+            elif t.completion is not None:
+                t.due_step = t.request_step + self._measured_steps(t.completion)
+            self.pending.append(t)
+            self._busy.add(req.caller)
+            tickets.append(t)
+        return tickets
+
+    def _measured_steps(self, c: Completion) -> int:
+        lat = c.recorded_latency_s if c.recorded_latency_s is not None else c.wall_latency_s
+        return delay_steps(max(0.0, float(lat)), self.dt_s)
+
+    def discard(self, callers) -> None:
+        """Mark the outstanding calls of these callers stale (their UAV's flight ended)."""
+        callers = set(int(c) for c in callers)
+        if not callers:
+            return
+        for t in self.pending:
+            if t.request.caller in callers:
+                t.stale = True
+
+    def resolve(self, step: int) -> list[Resolution]:
+        """Calls whose fate is decided now that the environment is at ``step``."""
+        if not self.pending:
+            return []
+        if self.mode == "modeled" and step < self._next_due and not any(t.stale or t.late for t in self.pending):
+            return []
+        out: list[Resolution] = []
+        keep: list[Ticket] = []
+        for t in self.pending:
+            r = self._resolve_one(t, step)
+            if r is None:
+                keep.append(t)
+            else:
+                out.append(r)
+                self._busy.discard(t.request.caller)
+        self.pending = keep
+        self._next_due = min((t.due_step for t in keep if t.due_step is not None and not t.late), default=math.inf)
+        return out
+
+    def _resolve_one(self, t: Ticket, step: int) -> Optional[Resolution]:
+        if t.stale:
+            if t.future is not None and not t.future.done():
+                t.future.cancel()
+            return Resolution(t, t.get(0.0) if t.done() else None, "discarded", step)
+        if self.mode == "modeled" or (t.completion is not None and t.completion.recorded_delay_steps is not None):
+            if t.late:  # apply_late: apply as soon as it is back
+                c = t.get(0.0)
+                return Resolution(t, c, "apply", step) if c is not None else self._check_timeout(t, step)
+            if step < t.due_step:
+                return None
+            c = t.get(0.0)
+            if c is not None:
+                return Resolution(t, c, "apply", step)
+            if self.on_late == "drop":
+                t.future.cancel()
+                return Resolution(t, None, "late_dropped", step)
+            if self.on_late == "apply_late":
+                t.late = True
+                return None
+            return self._wait(t, step, self.wait_timeout_s)
+        # measured
+        if t.done():
+            c = t.get(0.0)
+            if t.due_step is None:
+                t.due_step = t.request_step + self._measured_steps(c)
+            return Resolution(t, c, "apply", step) if step >= t.due_step else None
+        sim_age = (step - t.request_step) * self.dt_s
+        wall_age = time.perf_counter() - t.submit_wall_s
+        if wall_age > self.wait_timeout_s:
+            t.future.cancel()
+            return Resolution(t, None, "timeout", step)
+        if sim_age > wall_age:  # the simulation would outrun the call: wait the difference
+            t0 = time.perf_counter()
+            c = t.get(sim_age - wall_age)
+            self.wait_wall_s += time.perf_counter() - t0
+            if c is not None:
+                t.due_step = t.request_step + self._measured_steps(c)
+                return Resolution(t, c, "apply", step) if step >= t.due_step else None
+        return None
+
+    def _wait(self, t: Ticket, step: int, budget_s: float) -> Resolution:
+        t0 = time.perf_counter()
+        remaining = max(0.0, budget_s - (t0 - t.submit_wall_s))
+        c = t.get(remaining)
+        self.wait_wall_s += time.perf_counter() - t0
+        if c is None:
+            t.future.cancel()
+            return Resolution(t, None, "timeout", step)
+        return Resolution(t, c, "apply", step)
+
+    def _check_timeout(self, t: Ticket, step: int) -> Optional[Resolution]:
+        if time.perf_counter() - t.submit_wall_s > self.wait_timeout_s:
+            t.future.cancel()
+            return Resolution(t, None, "timeout", step)
+        return None
+
+    def drain(self, step: int) -> list[Resolution]:
+        """At shutdown: everything still outstanding, as ``unresolved``."""
+        out = []
+        for t in self.pending:
+            if t.future is not None and not t.future.done():
+                t.future.cancel()
+            out.append(Resolution(t, t.get(0.0) if t.done() else None, "unresolved", step))
+        self.pending, self._busy, self._next_due = [], set(), math.inf
+        return out
