@@ -1,13 +1,25 @@
 # The H-MO-POMDP environment (Table I, "Algorithm & Cognitive Parameters", rewards).
 observation:
-  sensing_range_m: 50.0
-  num_neighbours: 4
+  sensing_range_m: 50.0      # neighbours farther than this are not observed
+  num_neighbours: 4          # K nearest neighbours in o_t^m (padded and masked)
+  velocity_scale_mps: 20.0   # feature scales (observation normalization)
+  rate_scale_mbps: 50.0
+  sinr_scale_db: 30.0
+  rsrp_offset_dbm: -90.0
+  rsrp_scale_db: 30.0
+  rates_scale_rps: 10.0
+  clip: 5.0
 reward:
   energy_penalty: 0.1        # lambda, energy penalty coefficient
   distance_scale_m: 100.0    # d_scale; 1.0 is the paper-literal exp(-||x - x_target||)
   crash_penalty: -100.0      # rho_crash, collision crash penalty
+  crash_causes: [separation, ground, out_of_bounds, obstacle, flipped]
   alpha: [1.0, 0.1, 0.2]     # alpha_{1,2,3}, UAV reward weights (projected onto the simplex by default)
   normalize_alpha: true
   wr_scale_mbps: 1.0
   haps_eta: [1.0, 50.0]      # eta_{1,2}, HAPS reward weights
+haps:
+  offload_load_fraction: 0.8 # Offload: congested TBS is relieved down to floor(0.8 * Q_c) users
+  recall_load_fraction: 1.0  # Recall: zone TBS is refilled up to floor(1.0 * Q_c) users
 zones: tbs_voronoi
+zone_grid: [2, 2]

@@ -10,17 +10,30 @@ from .fields import bounded
 
 @dataclass
 class ObservationConfig:
-    """Feature groups of the local observation o_t^m (switchable for ablations)."""
+    """Feature groups of the local observation o_t^m (switchable for ablations) and their scales.
+
+    Every feature is divided by its scale and clipped to ``[-clip, clip]`` so the vector
+    stays inside the observation Box.
+    """
 
     sensing_range_m: float = bounded(gt=0.0)
     num_neighbours: int = bounded(ge=0, le=64)
-    own_state: bool = True
-    target: bool = True
-    neighbours: bool = True
+    own_state: bool = True  # own position (airspace-normalized) and velocity
+    attitude: bool = False  # own quaternion and body rates (useful with rpm_pattern primitives)
+    target: bool = True  # target relative to own position
+    neighbours: bool = True  # K nearest within sensing range: relative pos, vel, mask
     link: bool = True  # serving node one-hot and WR
-    node_measurements: bool = True  # per-node SINR and load
+    node_measurements: bool = True  # per-node SINR and RSRP (what the UE measures)
+    node_loads: bool = True  # per-node load n_c / Q_c (what the network broadcasts)
     weights: bool = True  # current alpha
-    haps_directive: bool = True
+    haps_directive: bool = True  # one-hot of the directive for the UAV's zone
+    velocity_scale_mps: float = bounded(20.0, gt=0.0)
+    rate_scale_mbps: float = bounded(50.0, gt=0.0)  # WR feature scale
+    sinr_scale_db: float = bounded(30.0, gt=0.0)
+    rsrp_offset_dbm: float = bounded(-90.0)
+    rsrp_scale_db: float = bounded(30.0, gt=0.0)
+    rates_scale_rps: float = bounded(10.0, gt=0.0)
+    clip: float = bounded(5.0, gt=0.0)
 
 
 @dataclass
@@ -30,10 +43,21 @@ class RewardConfig:
     energy_penalty: float = bounded(ge=0.0)  # lambda
     distance_scale_m: float = bounded(gt=0.0)  # d_scale in exp(-||x - x_target|| / d_scale)
     crash_penalty: float = bounded(le=0.0)  # rho_crash
+    crash_causes: List[str] = field(
+        default_factory=lambda: ["separation", "ground", "out_of_bounds", "obstacle", "flipped"]
+    )  # which flight-ending causes carry rho_crash
     alpha: List[float] = bounded(ge=0.0, length=3)
     normalize_alpha: bool = True  # project Table I's alpha onto the simplex (C5)
     wr_scale_mbps: float = bounded(gt=0.0)  # WR is divided by this inside the reward vector
     haps_eta: List[float] = bounded(ge=0.0, length=2)
+
+
+@dataclass
+class HapsDirectiveConfig:
+    """How Offload / Recall act on association (see docs/modeling/env.md)."""
+
+    offload_load_fraction: float = bounded(0.8, gt=0.0, le=1.0)  # Offload keeps n_c <= floor(f * Q_c)
+    recall_load_fraction: float = bounded(1.0, gt=0.0, le=1.0)  # Recall fills the zone TBS up to floor(f * Q_c)
 
 
 @dataclass
@@ -42,4 +66,6 @@ class EnvConfig:
 
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
+    haps: HapsDirectiveConfig = field(default_factory=HapsDirectiveConfig)
     zones: str = bounded(choices=["tbs_voronoi", "grid"])
+    zone_grid: List[int] = bounded(default_factory=lambda: [2, 2], ge=1, length=2)  # zones=grid: cells in x, y

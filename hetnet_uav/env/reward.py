@@ -1,0 +1,86 @@
+"""Reward vector r_t^m = [R_tran, WR, rho_crash * crash], the weights alpha and the HAPS reward."""
+
+from __future__ import annotations
+
+import numpy as np
+
+CRASH_CAUSES = ("separation", "ground", "out_of_bounds", "obstacle", "flipped")
+OBJECTIVES = ("transport", "weighted_rate", "crash")
+
+
+def project_to_simplex(alpha) -> np.ndarray:
+    """Normalize non-negative weights by their sum (C5). Table I: {1.0, 0.1, 0.2} -> {0.769, 0.077, 0.154}."""
+    a = np.asarray(alpha, dtype=np.float64)
+    if np.any(a < 0) or not np.all(np.isfinite(a)):
+        raise ValueError(f"alpha={a.tolist()} must be finite and >= 0")
+    total = a.sum(axis=-1, keepdims=True)
+    if np.any(total <= 0):
+        raise ValueError(f"alpha={a.tolist()} must have a positive sum")
+    return a / total
+
+
+def check_simplex(alpha, name: str = "alpha", atol: float = 1e-6) -> np.ndarray:
+    """Raise ``ValueError`` unless every row of ``alpha (..., 3)`` is on the simplex Δ^3."""
+    a = np.asarray(alpha, dtype=np.float64)
+    if a.shape[-1] != 3:
+        raise ValueError(f"{name} must have 3 weights per UAV, got shape {a.shape}")
+    if not np.all(np.isfinite(a)) or np.any(a < -atol) or np.any(np.abs(a.sum(axis=-1) - 1.0) > atol):
+        raise ValueError(f"{name}={a.tolist()} must lie on the simplex (each >= 0, summing to 1; constraint C5)")
+    return np.clip(a, 0.0, None)
+
+
+def scalarize(reward_vec: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """α_m · r_vec,m for every UAV: ``(M, 3), (M, 3) -> (M,)``."""
+    return np.einsum("ij,ij->i", np.asarray(reward_vec, dtype=np.float64), np.asarray(alpha, dtype=np.float64))
+
+
+class RewardModel:
+    """The per-UAV reward vector and the HAPS reward (paper Sec. III-C).
+
+    :param reward_cfg: ``env.reward`` config node.
+    """
+
+    def __init__(self, reward_cfg):
+        self.energy_penalty = float(reward_cfg.energy_penalty)  # lambda
+        self.distance_scale_m = float(reward_cfg.distance_scale_m)  # d_scale
+        self.crash_penalty = float(reward_cfg.crash_penalty)  # rho_crash
+        self.wr_scale_mbps = float(reward_cfg.wr_scale_mbps)
+        self.eta = tuple(float(e) for e in reward_cfg.haps_eta)  # eta_1, eta_2
+        causes = [str(c) for c in reward_cfg.crash_causes]
+        unknown = sorted(set(causes) - set(CRASH_CAUSES))
+        if unknown:
+            raise ValueError(f"env.reward.crash_causes: unknown {unknown}; allowed: {list(CRASH_CAUSES)}")
+        self.crash_causes = tuple(causes)
+        alpha = np.asarray(list(reward_cfg.alpha), dtype=np.float64)
+        if bool(reward_cfg.normalize_alpha):
+            alpha = project_to_simplex(alpha)
+        else:
+            alpha = check_simplex(alpha, "env.reward.alpha (normalize_alpha=false)")
+        self.default_alpha = alpha
+
+    def transport(self, dist_to_target_m: np.ndarray, a_mot: np.ndarray) -> np.ndarray:
+        """R_tran = exp(-‖x - x_target‖ / d_scale) - λ ‖a_mot‖², ``(M,), (M, 4) -> (M,)``."""
+        energy = np.einsum("ij,ij->i", a_mot, a_mot)
+        return np.exp(-np.asarray(dist_to_target_m) / self.distance_scale_m) - self.energy_penalty * energy
+
+    def crash_flags(self, causes: dict[str, np.ndarray]) -> np.ndarray:
+        """1.0 where any of the configured crash causes fired, ``{cause: (M,) bool} -> (M,)``."""
+        first = next(iter(causes.values()))
+        flag = np.zeros(np.shape(first), dtype=bool)
+        for c in self.crash_causes:
+            if c in causes:
+                flag |= np.asarray(causes[c], dtype=bool)
+        return flag.astype(np.float64)
+
+    def vector(self, r_tran: np.ndarray, wr_mbps: np.ndarray, crash: np.ndarray) -> np.ndarray:
+        """r_vec = [R_tran, WR / wr_scale, rho_crash * crash], ``(M, 3)`` float32."""
+        out = np.empty((np.shape(r_tran)[0], 3), dtype=np.float32)
+        out[:, 0] = r_tran
+        out[:, 1] = np.asarray(wr_mbps) / self.wr_scale_mbps
+        out[:, 2] = self.crash_penalty * np.asarray(crash) + 0.0  # no -0.0
+        return out
+
+    def haps_reward(self, rate_bps: np.ndarray, load: np.ndarray, quota: np.ndarray) -> float:
+        """R_T^HAPS = η1 Σ_m R_m [Mbps] - η2 Σ_c max(0, n_c - Q_c)."""
+        overload = np.maximum(0, np.asarray(load) - np.asarray(quota))
+        return float(self.eta[0] * np.sum(rate_bps) / 1e6 - self.eta[1] * np.sum(overload))
