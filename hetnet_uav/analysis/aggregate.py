@@ -1,0 +1,181 @@
+"""Aggregation over seeds: training curves and final (evaluation) metrics per method and setting.
+
+Formulas (docs/modeling/analysis.md):
+- training curve of one run: the metric of its UAV-episodes in order of ending
+  (``episode`` column of episodes.csv), smoothed by a trailing moving average of
+  ``window`` UAV-episodes;
+- across seeds at UAV-episode index k (runs truncated to the shortest one): mean and the
+  half-width of the 95 % Student-t confidence interval, t_{0.975, n-1} s / sqrt(n);
+- final value of one run: the mean of the metric over the rows of its eval.csv (all
+  evaluation seeds and UAV-episodes); across seeds the same mean and t interval.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+
+import numpy as np
+import pandas as pd
+
+from .loading import RunRecord
+from .stats import mean_ci, mean_ci_columns, moving_average
+
+#: Paper order and display names of the methods (others are appended in name order).
+METHOD_ORDER = ("hier_llm", "ddqn", "envelope", "edge_only", "haps_only")
+METHOD_LABELS = {
+    "hier_llm": "Hierarchical LLM (proposed)",
+    "ddqn": "DDQN",
+    "envelope": "Envelope MORL",
+    "edge_only": "Edge-LLM only (ablation)",
+    "haps_only": "HAPS-LLM only (ablation)",
+}
+
+#: Final metrics of the summary table: column of eval.csv -> (display name, unit).
+SUMMARY_METRICS = {
+    "transport_reward": ("transport reward", "-"),
+    "survival_steps": ("survival", "steps"),
+    "comm_reward": ("communication reward", "Mbps"),
+    "ho_prob": ("HO probability", "1/step"),
+    "collision": ("collision rate", "-"),
+    "reached_target": ("target reached", "-"),
+    "mean_rate_mbps": ("mean rate", "Mbps"),
+}
+
+
+def method_sort_key(method: str) -> Tuple[int, str]:
+    return (METHOD_ORDER.index(method) if method in METHOD_ORDER else len(METHOD_ORDER), method)
+
+
+def method_label(method: str) -> str:
+    return METHOD_LABELS.get(method, method)
+
+
+def auto_window(lengths: Iterable[int], fraction: float = 0.05, maximum: int = 200) -> int:
+    """Default smoothing window: 5 % of the shortest curve, between 1 and ``maximum`` episodes."""
+    lengths = [int(n) for n in lengths if int(n) > 0]
+    if not lengths:
+        return 1
+    return int(max(1, min(maximum, round(fraction * min(lengths)))))
+
+
+def training_curves(runs: Sequence[RunRecord], metric: str, window: Optional[int] = None) -> pd.DataFrame:
+    """Smoothed training curve per method, mean and 95 % CI over seeds.
+
+    Args:
+        runs: complete runs of one scenario setting (their ``episodes`` tables are used).
+        metric: a column of episodes.csv, e.g. ``transport_reward`` or ``survival_steps``.
+        window: moving-average window [UAV-episodes]; None = :func:`auto_window`.
+
+    Returns:
+        Columns ``method, episode, mean, ci95, n_seeds, window`` (``ci95`` = half-width,
+        NaN with one seed); one row per method and UAV-episode index 0 … L-1, L the
+        shortest run of that method.
+    """
+    per_method: Dict[str, List[np.ndarray]] = defaultdict(list)
+    for r in runs:
+        if r.episodes.empty or metric not in r.episodes.columns:
+            continue
+        per_method[r.method].append(r.episodes[metric].to_numpy(dtype=float))
+    if window is None:
+        window = auto_window(len(y) for ys in per_method.values() for y in ys)
+    if int(window) < 1:
+        raise ValueError(f"smoothing_window={window} must be >= 1 (UAV-episodes)")
+    frames = []
+    for method in sorted(per_method, key=method_sort_key):
+        series = per_method[method]
+        length = min(len(y) for y in series)
+        if length == 0:
+            continue
+        stack = np.stack([moving_average(y[:length], window) for y in series])
+        mean, half, n = mean_ci_columns(stack)
+        frames.append(pd.DataFrame({"method": method, "episode": np.arange(length), "mean": mean,
+                                    "ci95": half, "n_seeds": n, "window": int(window)}))
+    if not frames:
+        return pd.DataFrame(columns=["method", "episode", "mean", "ci95", "n_seeds", "window"])
+    return pd.concat(frames, ignore_index=True)
+
+
+def final_values(runs: Sequence[RunRecord], metric: str) -> pd.DataFrame:
+    """One row per run: ``method, num_uavs, num_tbs, seed, value`` = mean of ``metric`` in eval.csv."""
+    rows = []
+    for r in runs:
+        if r.eval.empty or metric not in r.eval.columns:
+            continue
+        values = pd.to_numeric(r.eval[metric], errors="coerce").to_numpy(dtype=float)
+        values = values[np.isfinite(values)]
+        if values.size:
+            rows.append({"method": r.method, "num_uavs": r.num_uavs, "num_tbs": r.num_tbs, "seed": r.seed,
+                         "value": float(values.mean()), "run": r.name})
+    return pd.DataFrame(rows, columns=["method", "num_uavs", "num_tbs", "seed", "value", "run"])
+
+
+def aggregate_final(values: pd.DataFrame, by: Sequence[str] = ("method", "num_uavs", "num_tbs")) -> pd.DataFrame:
+    """Mean and 95 % CI over seeds of :func:`final_values`, per ``by`` group.
+
+    Returns columns ``*by, mean, ci95, n_seeds``, methods in paper order.
+    """
+    by = list(by)
+    rows = []
+    if not values.empty:
+        for key, group in values.groupby(by, sort=True):
+            key = key if isinstance(key, tuple) else (key,)
+            mean, half, n = mean_ci(group["value"].to_numpy())
+            rows.append({**dict(zip(by, key)), "mean": mean, "ci95": half, "n_seeds": n})
+    out = pd.DataFrame(rows, columns=[*by, "mean", "ci95", "n_seeds"])
+    if "method" in by and not out.empty:
+        out["_order"] = out["method"].map(lambda m: method_sort_key(m))
+        out = out.sort_values(["_order", *[b for b in by if b != "method"]]).drop(columns="_order")
+    return out.reset_index(drop=True)
+
+
+def summary_table(runs: Sequence[RunRecord], failed: Sequence[RunRecord] = ()) -> pd.DataFrame:
+    """Final metrics per method and setting: ``<metric>_mean``, ``<metric>_ci95`` and counts.
+
+    Columns: ``method, num_uavs, num_tbs, n_seeds, n_failed``, then for every metric of
+    :data:`SUMMARY_METRICS` present in eval.csv its mean and CI half-width over seeds.
+    """
+    keys = ["method", "num_uavs", "num_tbs"]
+    settings = sorted({r.setting for r in [*runs, *failed]}, key=lambda s: (method_sort_key(s[0]), s[1], s[2]))
+    table = pd.DataFrame(settings, columns=keys)
+    if table.empty:
+        return pd.DataFrame(columns=keys + ["n_seeds", "n_failed"])
+    seeds = defaultdict(set)
+    for r in runs:
+        seeds[r.setting].add(r.seed)
+    n_failed = defaultdict(int)
+    for r in failed:
+        n_failed[r.setting] += 1
+    table["n_seeds"] = [len(seeds[tuple(s)]) for s in settings]
+    table["n_failed"] = [n_failed[tuple(s)] for s in settings]
+    for metric in SUMMARY_METRICS:
+        agg = aggregate_final(final_values(runs, metric))
+        if agg.empty:
+            continue
+        agg = agg.rename(columns={"mean": f"{metric}_mean", "ci95": f"{metric}_ci95"}).drop(columns="n_seeds")
+        table = table.merge(agg, on=keys, how="left")
+    return table
+
+
+def summary_markdown(table: pd.DataFrame, problems: Sequence[str] = ()) -> str:
+    """The summary table as Markdown (``mean ± 95 % CI half-width``), then the problems list."""
+    metrics = [m for m in SUMMARY_METRICS if f"{m}_mean" in table.columns]
+    header = ["method", "M", "B", "seeds"] + [f"{SUMMARY_METRICS[m][0]} [{SUMMARY_METRICS[m][1]}]" for m in metrics]
+    lines = ["# Final metrics (evaluation, greedy policy)", "",
+             "Mean over seeds ± half-width of the 95 % Student-t confidence interval "
+             "(no interval with one seed). Each seed's value is the mean over its eval.csv rows.", "",
+             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+
+    def cell(mean: float, half: float) -> str:
+        if not np.isfinite(mean):
+            return "–"
+        return f"{mean:.4g} ± {half:.2g}" if np.isfinite(half) else f"{mean:.4g}"
+
+    for _, row in table.iterrows():
+        seeds = f"{int(row['n_seeds'])}" + (f" ({int(row['n_failed'])} failed)" if row.get("n_failed", 0) else "")
+        cells = [method_label(row["method"]), str(row["num_uavs"]), str(row["num_tbs"]), seeds]
+        cells += [cell(row[f"{m}_mean"], row[f"{m}_ci95"]) for m in metrics]
+        lines.append("| " + " | ".join(cells) + " |")
+    if problems:
+        lines += ["", "## Missing or failed jobs (not in the table)", ""] + [f"- {p}" for p in problems]
+    return "\n".join(lines) + "\n"
