@@ -7,6 +7,7 @@ mass_kg: 1.5            # M_u, UAV mass [kg]; must equal the URDF's mass
 ground_effect: true
 drag: true
 use_numba: true
+flip_tilt_rad: 1.5708   # tilt (angle of body z from world z) beyond this counts as flipped [rad]
 controller:
   mode: velocity
   cruise_speed_mps: 12.0

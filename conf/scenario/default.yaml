@@ -9,6 +9,7 @@ max_altitude_m: 250.0
 min_mission_distance_m: 150.0   # spawn-to-target distance range [m]
 max_mission_distance_m: 400.0
 corridor_width_m: 200.0         # corridor layout: lateral width of the highway [m]
+edge_margin_m: 20.0             # spawns / targets keep this distance from the lateral walls [m]
 target_radius_m: 10.0           # target counts as reached within this [m]
 t_max_s: 60.0                   # T_max, flight truncated after this [s]
 obstacles: []

@@ -37,4 +37,5 @@ class PhysicsConfig:
     ground_effect: bool = True
     drag: bool = True
     use_numba: bool = True
+    flip_tilt_rad: float = bounded(1.5707963267948966, gt=0.0, le=3.1416)  # tilt beyond this = flipped (crash)
     controller: ControllerConfig = field(default_factory=ControllerConfig)

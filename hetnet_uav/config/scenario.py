@@ -32,6 +32,7 @@ class ScenarioConfig:
     min_mission_distance_m: float = bounded(ge=0.0)
     max_mission_distance_m: float = bounded(gt=0.0)
     corridor_width_m: float = bounded(gt=0.0)
+    edge_margin_m: float = bounded(20.0, ge=0.0)  # spawns/targets keep this from the lateral walls
     target_radius_m: float = bounded(gt=0.0)  # within this, the target counts as reached
     t_max_s: float = bounded(gt=0.0)  # T_max: a flight is truncated after this
     obstacles: List[ObstacleConfig] = field(default_factory=list)

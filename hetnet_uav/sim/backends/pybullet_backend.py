@@ -186,9 +186,13 @@ class PyBulletBackend(PhysicsBackend):
         self._write(idx)
 
     def step(self, rpm: np.ndarray) -> None:
+        self.step_unchecked(check_rpm(rpm, self.num_uavs, self._max_rpm))
+
+    def step_unchecked(self, rpm: np.ndarray) -> None:
+        """:meth:`step` for an already valid float64 ``(M,4)`` in [0, max_rpm] (the controller's)."""
         self._require_open()
-        rpm = check_rpm(rpm, self.num_uavs, self._max_rpm)
         self.rpm[:] = rpm
+        rpm = self.rpm
         af = self.airframe
         rpm2 = rpm * rpm
         thrust0 = af.kf * rpm2  # (M,4) N, out of ground effect

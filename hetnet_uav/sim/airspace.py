@@ -1,0 +1,206 @@
+"""The airspace ``[0, X] x [0, Y] x [0, Z]`` (m): missions, separation, boundary events.
+
+Mission layouts (``scenario.mission_layout``):
+
+- ``corridor``: an east-west aerial highway through the airspace centre, lateral width
+  ``corridor_width_m`` (y in ``Y/2 +- w/2``), altitudes in ``[min_altitude_m,
+  max_altitude_m]``. A UAV spawns anywhere in it and its target lies along the corridor,
+  east or west of the spawn (lateral and altitude offsets inside the corridor too).
+- ``uniform``: spawn uniform in the altitude band; target in a uniformly random direction.
+
+In both, ``|target - spawn|`` is in ``[min_mission_distance_m, max_mission_distance_m]``,
+points keep ``edge_margin_m`` from the lateral walls, spawns keep ``d_safe`` from each
+other and from ``avoid_pos_m`` (UAVs already flying), targets keep ``d_safe`` from each
+other and from ``avoid_target_m`` (unique targets), and no point lies inside an obstacle.
+Sampling is vectorized rejection in rounds (no per-UAV loop).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+_MAX_ROUNDS = 200
+
+
+class Airspace:
+    """Geometry of one scenario.
+
+    :param scenario_cfg: the ``scenario`` config node
+    """
+
+    def __init__(self, scenario_cfg: Any):
+        self.size_m = np.asarray(list(scenario_cfg.airspace_size_m), dtype=float)  # (3,) X, Y, Z
+        self.d_safe_m = float(scenario_cfg.d_safe_m)
+        self.layout = str(scenario_cfg.mission_layout)
+        self.min_alt_m = float(scenario_cfg.min_altitude_m)
+        self.max_alt_m = float(scenario_cfg.max_altitude_m)
+        self.min_dist_m = float(scenario_cfg.min_mission_distance_m)
+        self.max_dist_m = float(scenario_cfg.max_mission_distance_m)
+        self.corridor_width_m = float(scenario_cfg.corridor_width_m)
+        self.edge_margin_m = float(scenario_cfg.edge_margin_m)
+        obs = list(scenario_cfg.obstacles)
+        self.obstacle_min_m = np.array([list(o.min_m) for o in obs], dtype=float).reshape(-1, 3)
+        self.obstacle_max_m = np.array([list(o.max_m) for o in obs], dtype=float).reshape(-1, 3)
+        for i, (lo, hi) in enumerate(zip(self.obstacle_min_m, self.obstacle_max_m)):
+            if np.any(hi <= lo):
+                raise ValueError(f"scenario.obstacles[{i}]: max_m {hi.tolist()} must exceed min_m {lo.tolist()}")
+        x, y, _ = self.size_m
+        m = self.edge_margin_m
+        if self.layout == "corridor":
+            yc, w = 0.5 * y, self.corridor_width_m
+            self._lo = np.array([m, max(m, yc - 0.5 * w), self.min_alt_m])
+            self._hi = np.array([x - m, min(y - m, yc + 0.5 * w), self.max_alt_m])
+        else:
+            self._lo = np.array([m, m, self.min_alt_m])
+            self._hi = np.array([x - m, y - m, self.max_alt_m])
+        if np.any(self._hi <= self._lo):
+            raise ValueError(f"scenario: mission region {self._lo.tolist()}..{self._hi.tolist()} is empty "
+                             "(check airspace_size_m, edge_margin_m, corridor_width_m, altitudes)")
+        if self.min_dist_m > float(np.linalg.norm(self._hi - self._lo)):
+            raise ValueError(f"scenario.min_mission_distance_m={self.min_dist_m} exceeds the mission region's "
+                             f"diagonal {np.linalg.norm(self._hi - self._lo):.1f} m")
+
+    # ---- geometry -------------------------------------------------------------------------
+    @staticmethod
+    def pairwise_distance_m(pos_m: np.ndarray) -> np.ndarray:
+        """Euclidean distances ``(M,M)`` (m) of positions ``(M,3)`` (exact differences)."""
+        diff = pos_m[:, None, :] - pos_m[None, :, :]
+        return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+
+    def separation(self, pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """All pairs with ``||x_m - x_j|| < d_safe``.
+
+        :return: ``violating (M,) bool`` and ``pairs (P,2) int`` with ``i < j``
+        """
+        d = self.pairwise_distance_m(pos_m)
+        close = d < self.d_safe_m
+        np.fill_diagonal(close, False)
+        i, j = np.nonzero(np.triu(close, 1))
+        return close.any(axis=1), np.stack([i, j], axis=1).astype(np.int64)
+
+    def out_of_bounds(self, pos_m: np.ndarray) -> np.ndarray:
+        """``(M,) bool``: outside ``[0,X] x [0,Y] x (-inf, Z]`` (below ground is ``ground``)."""
+        return ((pos_m[:, 0] < 0.0) | (pos_m[:, 0] > self.size_m[0]) | (pos_m[:, 1] < 0.0)
+                | (pos_m[:, 1] > self.size_m[1]) | (pos_m[:, 2] > self.size_m[2]))
+
+    @staticmethod
+    def ground(pos_m: np.ndarray) -> np.ndarray:
+        """``(M,) bool``: at or below the ground, ``z <= 0``."""
+        return pos_m[:, 2] <= 0.0
+
+    def in_obstacle(self, pos_m: np.ndarray) -> np.ndarray:
+        """``(M,) bool``: inside any axis-aligned obstacle box (faces included)."""
+        if self.obstacle_min_m.shape[0] == 0:
+            return np.zeros(pos_m.shape[0], dtype=bool)
+        p = pos_m[:, None, :]
+        inside = (p >= self.obstacle_min_m[None]) & (p <= self.obstacle_max_m[None])
+        return inside.all(axis=2).any(axis=1)
+
+    # ---- missions -------------------------------------------------------------------------
+    def _candidates(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` spawn/target candidates satisfying region and distance (not spacing) rules."""
+        lo, hi = self._lo, self._hi
+        spawn = rng.uniform(lo, hi, size=(n, 3))
+        if self.layout == "corridor":
+            target = rng.uniform(lo, hi, size=(n, 3))
+            lateral = np.linalg.norm(target[:, 1:] - spawn[:, 1:], axis=1)
+            dist = rng.uniform(self.min_dist_m, self.max_dist_m, size=n)
+            dx = np.sqrt(np.maximum(dist**2 - lateral**2, 0.0))
+            east = rng.random(n) < 0.5
+            target[:, 0] = spawn[:, 0] + np.where(east, dx, -dx)
+        else:
+            d = rng.normal(size=(n, 3))
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            target = spawn + d * rng.uniform(self.min_dist_m, self.max_dist_m, size=n)[:, None]
+        dist = np.linalg.norm(target - spawn, axis=1)
+        ok = ((target >= lo).all(1) & (target <= hi).all(1)
+              & (dist >= self.min_dist_m) & (dist <= self.max_dist_m)
+              & ~self.in_obstacle(spawn) & ~self.in_obstacle(target))
+        return spawn[ok], target[ok]
+
+    def _spaced(self, pts: np.ndarray, avoid: np.ndarray) -> np.ndarray:
+        """``(n,) bool``: keeps ``d_safe`` from ``avoid`` and from every earlier point of ``pts``."""
+        ok = np.ones(pts.shape[0], dtype=bool)
+        if avoid.shape[0]:
+            da = np.linalg.norm(pts[:, None, :] - avoid[None, :, :], axis=2)
+            ok &= (da >= self.d_safe_m).all(axis=1)
+        dp = self.pairwise_distance_m(pts)
+        ok &= ~np.tril(dp < self.d_safe_m, -1).any(axis=1)
+        return ok
+
+    def sample_missions(self, rng: np.random.Generator, k: int, avoid_pos_m: np.ndarray | None = None,
+                        avoid_target_m: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``k`` new missions: ``spawn (k,3)``, ``target (k,3)`` (m); rules in the module doc.
+
+        Raises ``RuntimeError`` if the airspace is too crowded to place them.
+        """
+        avoid_p = np.zeros((0, 3)) if avoid_pos_m is None else np.asarray(avoid_pos_m, float).reshape(-1, 3)
+        avoid_t = np.zeros((0, 3)) if avoid_target_m is None else np.asarray(avoid_target_m, float).reshape(-1, 3)
+        spawns, targets = np.zeros((0, 3)), np.zeros((0, 3))
+        for _ in range(_MAX_ROUNDS):
+            need = k - spawns.shape[0]
+            if need <= 0:
+                break
+            s, t = self._candidates(rng, 4 * need + 8)
+            ok = self._spaced(s, np.concatenate([avoid_p, spawns])) & self._spaced(t, np.concatenate([avoid_t, targets]))
+            # survivors are spaced from every earlier candidate, hence from each other; a
+            # candidate rejected only because of an earlier rejected one is retried next round
+            spawns = np.concatenate([spawns, s[ok][:need]])
+            targets = np.concatenate([targets, t[ok][:need]])
+        if spawns.shape[0] < k:
+            raise RuntimeError(f"could not place {k} missions with d_safe={self.d_safe_m} m spacing in the "
+                               f"{self.layout} layout after {_MAX_ROUNDS} rounds; the airspace is too crowded")
+        return spawns, targets
+
+
+# ---- all events of one step in one compiled pass (used by QuadSwarm when numba is on) ----------
+def _events_kernel(pos, quat, target, diverged, size, d_safe, cos_flip, radius, obs_min, obs_max,
+                   flags, dist, pairs):  # pragma: no cover - compiled
+    """Fill ``flags (M,7)`` = [separation, ground, oob, obstacle, flipped, crashed, reached],
+    ``dist (M,)`` and ``pairs (M(M-1)/2, 2)``; return the number of violating pairs.
+
+    Same definitions as the :class:`Airspace` methods (exact pairwise differences)."""
+    m_n = pos.shape[0]
+    for m in range(m_n):
+        flags[m, 0] = False
+    n_pairs = 0
+    for i in range(m_n):
+        for j in range(i + 1, m_n):
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            dz = pos[i, 2] - pos[j, 2]
+            if math.sqrt(dx * dx + dy * dy + dz * dz) < d_safe:
+                flags[i, 0] = True
+                flags[j, 0] = True
+                pairs[n_pairs, 0] = i
+                pairs[n_pairs, 1] = j
+                n_pairs += 1
+    for m in range(m_n):
+        x, y, z = pos[m, 0], pos[m, 1], pos[m, 2]
+        flags[m, 1] = z <= 0.0
+        flags[m, 2] = x < 0.0 or x > size[0] or y < 0.0 or y > size[1] or z > size[2]
+        inside = False
+        for b in range(obs_min.shape[0]):
+            if (obs_min[b, 0] <= x <= obs_max[b, 0] and obs_min[b, 1] <= y <= obs_max[b, 1]
+                    and obs_min[b, 2] <= z <= obs_max[b, 2]):
+                inside = True
+        flags[m, 3] = inside
+        cos_tilt = 1.0 - 2.0 * (quat[m, 0] * quat[m, 0] + quat[m, 1] * quat[m, 1])
+        flags[m, 4] = cos_tilt < cos_flip or diverged[m]
+        flags[m, 5] = flags[m, 0] or flags[m, 1] or flags[m, 2] or flags[m, 3] or flags[m, 4]
+        tx, ty, tz = x - target[m, 0], y - target[m, 1], z - target[m, 2]
+        d = math.sqrt(tx * tx + ty * ty + tz * tz)
+        dist[m] = d
+        flags[m, 6] = d <= radius
+    return n_pairs
+
+
+try:
+    from numba import njit as _njit
+
+    events_kernel = _njit(cache=True)(_events_kernel)
+except ImportError:  # pragma: no cover
+    events_kernel = None
