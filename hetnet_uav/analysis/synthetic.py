@@ -77,3 +77,40 @@ def write_multirun(sweep_dir: Path | str, sweeper_params: Mapping[str, str], tas
 def job_dirname(overrides: Sequence[str]) -> str:
     """Hydra's ``override_dirname`` of a job (``key=value`` joined by commas, sorted)."""
     return ",".join(sorted(overrides))
+
+
+def write_trajectory(run_dir: Path | str, *, num_steps: int = 200, num_uavs: int = 4, num_tbs: int = 4,
+                     dt_s: float = 0.05, seed: int = 0, airspace_m: Sequence[float] = (1000.0, 1000.0, 300.0),
+                     haps_altitude_m: float = 20000.0) -> Path:
+    """Write an ``eval_trajectory.npz``: straight flights to targets, slot 0 crashes by separation
+    half-way through (and respawns with a new mission), serving node = nearest TBS (or HAPS)."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    size = np.asarray(airspace_m, dtype=float)
+    spawn = rng.uniform(0.1, 0.9, (num_uavs, 3)) * size
+    target = rng.uniform(0.1, 0.9, (num_uavs, 3)) * size
+    frac = np.linspace(0.0, 1.0, num_steps)[:, None, None]
+    pos = spawn[None] + frac * (target - spawn)[None]  # (T, M, 3)
+    targets = np.repeat(target[None], num_steps, axis=0)
+    crashed = np.zeros((num_steps, num_uavs), dtype=bool)
+    separation = np.zeros_like(crashed)
+    half = num_steps // 2
+    crashed[half, 0] = separation[half, 0] = True
+    new_spawn, new_target = rng.uniform(0.1, 0.9, 3) * size, rng.uniform(0.1, 0.9, 3) * size
+    rest = np.linspace(0.0, 1.0, num_steps - half - 1)[:, None]
+    pos[half + 1:, 0] = new_spawn + rest * (new_target - new_spawn)
+    targets[half + 1:, 0] = new_target
+    tbs = np.column_stack([rng.uniform(0, 1, (num_tbs, 2)) * size[:2], np.full(num_tbs, 25.0)])
+    nodes = np.vstack([tbs, [[size[0] / 2, size[1] / 2, haps_altitude_m]]]) if num_tbs else \
+        np.array([[size[0] / 2, size[1] / 2, haps_altitude_m]])
+    if num_tbs:
+        d = np.linalg.norm(pos[:, :, None, :2] - tbs[None, None, :, :2], axis=3)  # (T, M, B)
+        serving = np.where(d.min(axis=2) < 300.0, d.argmin(axis=2), num_tbs)
+    else:
+        serving = np.zeros((num_steps, num_uavs), dtype=int)
+    names = np.array([f"TBS-{i + 1}" for i in range(num_tbs)] + ["HAPS"])
+    path = run_dir / "eval_trajectory.npz"
+    np.savez(path, pos_m=pos, target_m=targets, serving=serving.astype(np.int64), crashed=crashed,
+             separation=separation, node_pos_m=nodes, node_names=names, dt_s=np.float64(dt_s))
+    return path

@@ -1,0 +1,278 @@
+"""3D picture (and optional animated GIF) of a run's evaluation episode.
+
+Reads ``<run_dir>/eval_trajectory.npz`` written by the runner: ``pos_m (T, M, 3)``,
+``target_m (T, M, 3)``, ``serving (T, M) int``, ``crashed (T, M) bool``,
+``separation (T, M) bool``, ``node_pos_m (N, 3)``, ``node_names (N,)``, ``dt_s``; the HAPS is
+the last node. Trajectories are coloured by the serving node at each step; a flight ends
+where its slot crashed or got a new mission (the slot respawns), so no line joins two
+flights. TBSs are drawn at their positions; the HAPS (20 km up) is drawn as a marker above
+the airspace with its true altitude written beside it (not to scale).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Dict, Optional
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from .loading import AnalysisInputError
+
+TRAJECTORY_FILE = "eval_trajectory.npz"
+_REQUIRED = ("pos_m", "target_m", "serving", "crashed", "separation", "node_pos_m", "node_names", "dt_s")
+
+
+class Trajectory:
+    """The arrays of eval_trajectory.npz, checked for shape consistency.
+
+    Attributes:
+        pos_m, target_m: (T, M, 3) [m]; serving: (T, M) node index; crashed, separation:
+        (T, M) bool; node_pos_m: (N, 3) [m]; node_names: (N,) str; dt_s: control period [s].
+    """
+
+    def __init__(self, path: Path):
+        if not path.is_file():
+            raise AnalysisInputError(f"{path}: no such file (the runner writes it after evaluation)")
+        try:
+            data = np.load(path, allow_pickle=False)
+        except Exception as exc:  # noqa: BLE001 - any read error in one line
+            raise AnalysisInputError(f"{path}: not a readable .npz ({type(exc).__name__})") from exc
+        absent = [k for k in _REQUIRED if k not in data.files]
+        if absent:
+            raise AnalysisInputError(f"{path}: lacks arrays {', '.join(absent)}")
+        self.pos_m = np.asarray(data["pos_m"], dtype=float)
+        self.target_m = np.asarray(data["target_m"], dtype=float)
+        self.serving = np.asarray(data["serving"], dtype=int)
+        self.crashed = np.asarray(data["crashed"], dtype=bool)
+        self.separation = np.asarray(data["separation"], dtype=bool)
+        self.node_pos_m = np.asarray(data["node_pos_m"], dtype=float)
+        self.node_names = [str(n) for n in np.asarray(data["node_names"]).tolist()]
+        self.dt_s = float(np.asarray(data["dt_s"]))
+        if self.pos_m.ndim != 3 or self.pos_m.shape[2] != 3:
+            raise AnalysisInputError(f"{path}: pos_m has shape {self.pos_m.shape}, expected (T, M, 3)")
+        t, m, _ = self.pos_m.shape
+        for name in ("target_m",):
+            if getattr(self, name).shape != (t, m, 3):
+                raise AnalysisInputError(f"{path}: {name} has shape {getattr(self, name).shape}, expected {(t, m, 3)}")
+        for name in ("serving", "crashed", "separation"):
+            if getattr(self, name).shape != (t, m):
+                raise AnalysisInputError(f"{path}: {name} has shape {getattr(self, name).shape}, expected {(t, m)}")
+        n = self.node_pos_m.shape[0]
+        if self.node_pos_m.shape != (n, 3) or len(self.node_names) != n or n < 1:
+            raise AnalysisInputError(f"{path}: node_pos_m {self.node_pos_m.shape} / node_names ({len(self.node_names)}) "
+                                     "must be (N, 3) / (N,) with N >= 1")
+        if t < 1:
+            raise AnalysisInputError(f"{path}: empty trajectory (T = 0)")
+        if self.serving.size and (self.serving.min() < 0 or self.serving.max() >= n):
+            raise AnalysisInputError(f"{path}: serving holds node indices outside 0 … {n - 1}")
+
+    @property
+    def num_steps(self) -> int:
+        return self.pos_m.shape[0]
+
+    @property
+    def num_uavs(self) -> int:
+        return self.pos_m.shape[1]
+
+    @property
+    def num_nodes(self) -> int:
+        return self.node_pos_m.shape[0]
+
+    @property
+    def haps_index(self) -> int:
+        """The HAPS node: the one named HAPS, else the last (architecture convention)."""
+        named = [i for i, name in enumerate(self.node_names) if name.upper().startswith("HAPS")]
+        return named[0] if named else self.num_nodes - 1
+
+    def segment_mask(self) -> np.ndarray:
+        """(T-1, M) bool: step t -> t+1 of a slot belongs to one flight (no crash, same mission)."""
+        same_target = np.all(self.target_m[1:] == self.target_m[:-1], axis=2)
+        return same_target & ~self.crashed[:-1]
+
+
+def _airspace_m(run_dir: Path, traj: Trajectory) -> np.ndarray:
+    """(3,) airspace size [m] from the run's config, else from the data's extent."""
+    cfg_path = run_dir / ".hydra" / "config.yaml"
+    if cfg_path.is_file():
+        from omegaconf import OmegaConf
+
+        try:
+            size = OmegaConf.select(OmegaConf.load(cfg_path), "scenario.airspace_size_m", default=None)
+            if size is not None and len(size) == 3:
+                return np.asarray(list(size), dtype=float)
+        except Exception:  # noqa: BLE001 - fall back to the data
+            pass
+    tbs = np.delete(traj.node_pos_m, traj.haps_index, axis=0)
+    pts = np.concatenate([traj.pos_m.reshape(-1, 3), tbs.reshape(-1, 3)])
+    return np.maximum(np.nanmax(pts, axis=0), 1.0)
+
+
+def _node_colors(n: int):
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10" if n <= 10 else "tab20"]
+    return [cmap(i % cmap.N) for i in range(n)]
+
+
+class _Scene:
+    """The static part of the picture: axes, nodes, HAPS marker, legend."""
+
+    def __init__(self, traj: Trajectory, airspace_m: np.ndarray, title: str):
+        self.traj = traj
+        self.fig = Figure(figsize=(8.0, 6.6))
+        FigureCanvasAgg(self.fig)
+        self.ax = self.fig.add_subplot(1, 1, 1, projection="3d")
+        self.colors = _node_colors(traj.num_nodes)
+        x_m, y_m, z_m = airspace_m
+        self.z_haps_plot_m = 1.15 * z_m  # drawn height of the HAPS marker (not to scale)
+        ax = self.ax
+        ax.set_xlim(0, x_m)
+        ax.set_ylim(0, y_m)
+        ax.set_zlim(0, 1.25 * z_m)
+        ax.set_xlabel("x (east) [m]")
+        ax.set_ylabel("y (north) [m]")
+        ax.set_zlabel("altitude z [m]")
+        ax.set_title(title, fontsize=10)
+        h = traj.haps_index
+        handles = []
+        for i in range(traj.num_nodes):
+            if i == h:
+                continue
+            p = traj.node_pos_m[i]
+            ax.scatter([p[0]], [p[1]], [p[2]], marker="^", s=90, color=self.colors[i], edgecolors="k",
+                       depthshade=False, gid=f"node_{i}")
+            ax.plot([p[0], p[0]], [p[1], p[1]], [0, p[2]], color=self.colors[i], lw=1)
+            ax.text(p[0], p[1], p[2] + 0.04 * z_m, traj.node_names[i], fontsize=7)
+        hp = traj.node_pos_m[h]
+        hx, hy = float(np.clip(hp[0], 0, x_m)), float(np.clip(hp[1], 0, y_m))
+        ax.scatter([hx], [hy], [self.z_haps_plot_m], marker="*", s=260, color=self.colors[h], edgecolors="k",
+                   depthshade=False, gid="haps")
+        ax.text(hx, hy, self.z_haps_plot_m + 0.03 * z_m,
+                f"{traj.node_names[h]} at {hp[2] / 1000.0:.1f} km (not to scale)", fontsize=8)
+        for i in range(traj.num_nodes):
+            marker = "*" if i == h else "^"
+            handles.append(Line2D([], [], color=self.colors[i], marker=marker, lw=2,
+                                  label=f"served by {traj.node_names[i]}"))
+        handles.append(Line2D([], [], color="red", marker="x", lw=0, label="separation < d_safe"))
+        handles.append(Line2D([], [], color="k", marker="X", lw=0, label="other crash"))
+        handles.append(Line2D([], [], color="0.5", marker="+", lw=0, label="targets"))
+        ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(0.0, 1.0))
+
+    def segments_until(self, t_end: int, t_start: int = 0):
+        """Segments (K, 2, 3) and their colours for steps t_start … t_end-1."""
+        traj = self.traj
+        mask = traj.segment_mask()[t_start:t_end]
+        if mask.size == 0:
+            return np.zeros((0, 2, 3)), []
+        p0 = traj.pos_m[t_start:t_end][: mask.shape[0]]
+        p1 = traj.pos_m[t_start + 1:t_end + 1]
+        segs = np.stack([p0, p1], axis=2)[mask]  # (K, 2, 3)
+        nodes = traj.serving[t_start:t_end][: mask.shape[0]][mask]
+        return segs, [self.colors[n] for n in nodes]
+
+
+def render_run(run_dir: os.PathLike | str, out: Optional[os.PathLike | str] = None, gif: bool = False,
+               max_frames: int = 80, fps: int = 10, dpi: int = 110) -> Dict[str, Path]:
+    """Draw the evaluation episode of a run in 3D.
+
+    Args:
+        run_dir: a run directory holding ``eval_trajectory.npz``.
+        out: a ``.png`` file, or a directory for ``trajectory_3d.png``; default
+            ``<run_dir>/figures/``. The GIF goes next to it as ``<stem>.gif``.
+        gif: also write an animated GIF (matplotlib.animation.PillowWriter).
+        max_frames: at most this many GIF frames (the episode is subsampled).
+        fps: GIF frames per second.
+
+    Returns:
+        file name -> path of each file written.
+
+    Raises:
+        AnalysisInputError: no run directory, no or malformed eval_trajectory.npz.
+    """
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    run_dir = Path(run_dir).expanduser()
+    if not run_dir.is_dir():
+        raise AnalysisInputError(f"{run_dir}: no such run directory")
+    traj = Trajectory(run_dir / TRAJECTORY_FILE)
+    if out is None:
+        png = run_dir / "figures" / "trajectory_3d.png"
+    else:
+        out = Path(out).expanduser()
+        png = out if out.suffix.lower() == ".png" else out / "trajectory_3d.png"
+    png.parent.mkdir(parents=True, exist_ok=True)
+    airspace = _airspace_m(run_dir, traj)
+    duration_s = traj.num_steps * traj.dt_s
+    title = (f"Evaluation episode: M = {traj.num_uavs} UAVs, {duration_s:.1f} s "
+             f"({traj.num_steps} steps of {traj.dt_s:g} s); trajectories coloured by serving node")
+    written: Dict[str, Path] = {}
+
+    scene = _Scene(traj, airspace, title)
+    segs, colors = scene.segments_until(traj.num_steps - 1)
+    scene.ax.add_collection3d(Line3DCollection(segs, colors=colors, linewidths=1.2, gid="trajectories"), autolim=False)
+    _draw_events(scene, traj.num_steps)
+    targets = np.unique(traj.target_m.reshape(-1, 3), axis=0)
+    scene.ax.scatter(targets[:, 0], targets[:, 1], targets[:, 2], marker="+", s=18, color="0.5",
+                     depthshade=False, gid="targets")
+    scene.fig.savefig(png, dpi=dpi)
+    written[png.name] = png
+
+    if gif:
+        path = png.with_suffix(".gif")
+        _write_gif(traj, airspace, title, path, max_frames=max_frames, fps=fps, dpi=max(60, dpi - 30))
+        written[path.name] = path
+    return written
+
+
+def _draw_events(scene: _Scene, t_end: int) -> None:
+    traj = scene.traj
+    sep = traj.separation[:t_end]
+    other = traj.crashed[:t_end] & ~sep
+    for mask, marker, color, gid, size in ((sep, "x", "red", "separation", 40), (other, "X", "k", "crash", 30)):
+        pts = traj.pos_m[:t_end][mask]
+        if len(pts):
+            scene.ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], marker=marker, s=size, color=color, depthshade=False,
+                             gid=gid)
+
+
+def _write_gif(traj: Trajectory, airspace: np.ndarray, title: str, path: Path, max_frames: int, fps: int,
+               dpi: int) -> None:
+    """Animated GIF: trails of the last 10 s coloured by serving node, current UAV positions."""
+    from matplotlib.animation import PillowWriter
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    if max_frames < 1:
+        raise AnalysisInputError(f"max_frames={max_frames} must be >= 1")
+    scene = _Scene(traj, airspace, title)
+    ax = scene.ax
+    trails = Line3DCollection(np.zeros((0, 2, 3)), linewidths=1.2)
+    ax.add_collection3d(trails, autolim=False)
+    heads = [ax.plot([], [], [], ls="", marker="o", ms=4, color=scene.colors[n])[0] for n in range(traj.num_nodes)]
+    sep_marks = ax.plot([], [], [], ls="", marker="x", ms=7, color="red")[0]
+    clock = ax.text2D(0.98, 0.02, "", transform=ax.transAxes, ha="right", fontsize=9)
+    stride = max(1, int(np.ceil(traj.num_steps / max_frames)))
+    frames = list(range(0, traj.num_steps, stride))
+    tail = max(1, int(round(10.0 / traj.dt_s)))
+
+    def update(t: int):
+        segs, colors = scene.segments_until(t, max(0, t - tail))
+        trails.set_segments(segs)
+        trails.set_color(colors if colors else "none")
+        pos, serving = traj.pos_m[t], traj.serving[t]
+        for n, line in enumerate(heads):
+            p = pos[serving == n]
+            line.set_data_3d(p[:, 0], p[:, 1], p[:, 2])
+        recent = traj.separation[max(0, t - stride + 1):t + 1]
+        p = traj.pos_m[max(0, t - stride + 1):t + 1][recent]
+        sep_marks.set_data_3d(p[:, 0], p[:, 1], p[:, 2])
+        clock.set_text(f"t = {t * traj.dt_s:6.1f} s")
+
+    writer = PillowWriter(fps=fps)  # one draw per frame (FuncAnimation.save draws twice)
+    with writer.saving(scene.fig, str(path), dpi):
+        for t in frames:
+            update(t)
+            writer.grab_frame()
