@@ -233,7 +233,7 @@ def make_figures(dirs: Sequence[os.PathLike | str] | os.PathLike | str, out_dir:
     for name, reason in skipped.items():
         problems.append(f"figure {name} not drawn: {reason}")
         log.warning("figure %s not drawn: %s", name, reason)
-    failed = [r for r in runset.runs if not r.complete]
+    failed = [r for r in runset.runs if r.status in ("failed", "incomplete")]
     table = summary_table(runset.complete, failed)
     written["summary.csv"] = out / "summary.csv"
     table.to_csv(written["summary.csv"], index=False)

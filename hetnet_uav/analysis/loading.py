@@ -43,8 +43,9 @@ class RunRecord:
         method, num_uavs, num_tbs, seed: the setting, from ``.hydra/config.yaml``.
         dt_s: control period T_fast [s] (``physics.dt_s``), the unit of ``survival_steps``.
         status: ``complete`` (eval.csv present and readable), ``failed`` (the job reported an
-            error, or its CSVs are unreadable), or ``incomplete`` (no eval.csv: still running,
-            killed, or crashed before writing it).
+            error, or its CSVs are unreadable), ``incomplete`` (no eval.csv: still running,
+            killed, or crashed before writing it), or ``duplicate`` (another complete run has
+            the same method, M, B and seed; the newest is kept).
         reason: one line saying why the run is not complete ("" when complete).
         overrides: the job's Hydra overrides (``.hydra/overrides.yaml``).
         episodes: training rows of episodes.csv (empty frame when absent).
@@ -121,6 +122,7 @@ def load_runs(dirs: Sequence[os.PathLike | str] | os.PathLike | str) -> RunSet:
     runs: dict[Path, RunRecord] = {}
     missing: List[str] = []
     skipped: List[str] = []
+    seen_multiruns: set = set()
     for d in dirs:
         if not d.exists():
             raise AnalysisInputError(f"{d}: no such directory")
@@ -142,6 +144,9 @@ def load_runs(dirs: Sequence[os.PathLike | str] | os.PathLike | str) -> RunSet:
             runs[key] = record
             found_here.append(record)
         for md in multirun_dirs:
+            if md.resolve() in seen_multiruns:
+                continue
+            seen_multiruns.add(md.resolve())
             missing += _missing_jobs(md, [r for r in found_here if _is_below(r.path, md)])
         if not found_here:
             if foreign_here:
@@ -152,7 +157,24 @@ def load_runs(dirs: Sequence[os.PathLike | str] | os.PathLike | str) -> RunSet:
                 f"{d}: not a hetnet-uav run or multirun directory (no .hydra/config.yaml in it or below it)")
         skipped += foreign_here
     ordered = sorted(runs.values(), key=lambda r: str(r.path))
+    _mark_duplicates(ordered)
     return RunSet(runs=ordered, missing=missing, skipped=skipped, sources=list(dirs))
+
+
+def _mark_duplicates(runs: List[RunRecord]) -> None:
+    """Of complete runs with the same (method, M, B, seed) keep the newest eval.csv, so that a
+    setting swept twice (e.g. M = 20, B = 4 in fig3c and fig3d) does not count a seed twice."""
+    groups: dict = {}
+    for r in runs:
+        if r.complete:
+            groups.setdefault((*r.setting, r.seed), []).append(r)
+    for group in groups.values():
+        if len(group) < 2:
+            continue
+        group.sort(key=lambda r: (r.path / "eval.csv").stat().st_mtime, reverse=True)
+        for r in group[1:]:
+            r.status = "duplicate"
+            r.reason = f"same method, M, B and seed as {group[0].path}; left out"
 
 
 # --------------------------------------------------------------------------- discovery

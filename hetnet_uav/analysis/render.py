@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -193,39 +193,48 @@ def render_run(run_dir: os.PathLike | str, out: Optional[os.PathLike | str] = No
     Raises:
         AnalysisInputError: no run directory, no or malformed eval_trajectory.npz.
     """
+    run_dir = Path(run_dir).expanduser()
+    if out is None:
+        png = run_dir / "figures" / "trajectory_3d.png"
+    else:
+        out = Path(out).expanduser()
+        png = out if out.suffix.lower() == ".png" else out / "trajectory_3d.png"
+    fig, traj = draw_run(run_dir)
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=dpi)
+    written: Dict[str, Path] = {png.name: png}
+
+    if gif:
+        path = png.with_suffix(".gif")
+        _write_gif(traj, _airspace_m(run_dir, traj), _title(traj), path, max_frames=max_frames, fps=fps, dpi=max(60, dpi - 30))
+        written[path.name] = path
+    return written
+
+
+def _title(traj: Trajectory) -> str:
+    return (f"Evaluation episode: M = {traj.num_uavs} UAVs, {traj.num_steps * traj.dt_s:.1f} s "
+            f"({traj.num_steps} steps of {traj.dt_s:g} s); trajectories coloured by serving node")
+
+
+def draw_run(run_dir: os.PathLike | str) -> Tuple[Figure, Trajectory]:
+    """The static 3D picture of ``<run_dir>/eval_trajectory.npz`` (artists carry ``gid``s:
+    ``trajectories`` (Line3DCollection), ``node_<i>`` (TBS markers), ``haps``, ``separation``,
+    ``crash``, ``targets``)."""
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
     run_dir = Path(run_dir).expanduser()
     if not run_dir.is_dir():
         raise AnalysisInputError(f"{run_dir}: no such run directory")
     traj = Trajectory(run_dir / TRAJECTORY_FILE)
-    if out is None:
-        png = run_dir / "figures" / "trajectory_3d.png"
-    else:
-        out = Path(out).expanduser()
-        png = out if out.suffix.lower() == ".png" else out / "trajectory_3d.png"
-    png.parent.mkdir(parents=True, exist_ok=True)
-    airspace = _airspace_m(run_dir, traj)
-    duration_s = traj.num_steps * traj.dt_s
-    title = (f"Evaluation episode: M = {traj.num_uavs} UAVs, {duration_s:.1f} s "
-             f"({traj.num_steps} steps of {traj.dt_s:g} s); trajectories coloured by serving node")
-    written: Dict[str, Path] = {}
-
-    scene = _Scene(traj, airspace, title)
+    scene = _Scene(traj, _airspace_m(run_dir, traj), _title(traj))
     segs, colors = scene.segments_until(traj.num_steps - 1)
-    scene.ax.add_collection3d(Line3DCollection(segs, colors=colors, linewidths=1.2, gid="trajectories"), autolim=False)
+    scene.ax.add_collection3d(Line3DCollection(segs, colors=colors, linewidths=1.2, gid="trajectories"),
+                              autolim=False)
     _draw_events(scene, traj.num_steps)
     targets = np.unique(traj.target_m.reshape(-1, 3), axis=0)
     scene.ax.scatter(targets[:, 0], targets[:, 1], targets[:, 2], marker="+", s=18, color="0.5",
                      depthshade=False, gid="targets")
-    scene.fig.savefig(png, dpi=dpi)
-    written[png.name] = png
-
-    if gif:
-        path = png.with_suffix(".gif")
-        _write_gif(traj, airspace, title, path, max_frames=max_frames, fps=fps, dpi=max(60, dpi - 30))
-        written[path.name] = path
-    return written
+    return scene.fig, traj
 
 
 def _draw_events(scene: _Scene, t_end: int) -> None:
