@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 _MAX_ROUNDS = 200
+_MAX_STALLED_ROUNDS = 10  # rounds in a row that place nothing: give up
 
 
 class Airspace:
@@ -140,19 +141,21 @@ class Airspace:
         avoid_p = np.zeros((0, 3)) if avoid_pos_m is None else np.asarray(avoid_pos_m, float).reshape(-1, 3)
         avoid_t = np.zeros((0, 3)) if avoid_target_m is None else np.asarray(avoid_target_m, float).reshape(-1, 3)
         spawns, targets = np.zeros((0, 3)), np.zeros((0, 3))
+        stalled = 0
         for _ in range(_MAX_ROUNDS):
             need = k - spawns.shape[0]
-            if need <= 0:
+            if need <= 0 or stalled >= _MAX_STALLED_ROUNDS:
                 break
             s, t = self._candidates(rng, 4 * need + 8)
             ok = self._spaced(s, np.concatenate([avoid_p, spawns])) & self._spaced(t, np.concatenate([avoid_t, targets]))
             # survivors are spaced from every earlier candidate, hence from each other; a
             # candidate rejected only because of an earlier rejected one is retried next round
+            stalled = 0 if ok.any() else stalled + 1
             spawns = np.concatenate([spawns, s[ok][:need]])
             targets = np.concatenate([targets, t[ok][:need]])
         if spawns.shape[0] < k:
             raise RuntimeError(f"could not place {k} missions with d_safe={self.d_safe_m} m spacing in the "
-                               f"{self.layout} layout after {_MAX_ROUNDS} rounds; the airspace is too crowded")
+                               f"{self.layout} layout (placed {spawns.shape[0]}); the airspace is too crowded")
         return spawns, targets
 
 
