@@ -2,9 +2,10 @@
 
 An experience is (kinematic state, semantic state, weights used, outcome over the
 following reflection interval). It is written in two halves: :meth:`FewShotMemory.open`
-at a reflection tick (state and weights in force), :meth:`FewShotMemory.close` at the next
-tick (outcome = the UAV's scalarized reward summed over the interval, and whether it
-crashed). An experience is *successful* when the UAV did not crash during the interval and
+at a reflection tick (kinematic and semantic state), :meth:`FewShotMemory.close` at the
+next tick or when the flight ends (weights used = the time-average of α over the interval,
+since an answer lands t_edge into it; outcome = the UAV's scalarized reward summed over the
+interval; whether it crashed). An experience is *successful* when the UAV did not crash during the interval and
 its outcome is at least rho_thresh (it would not have triggered a reflection itself).
 
 Retrieval: the K successful experiences nearest in Euclidean distance to the current
@@ -41,8 +42,8 @@ class FewShotMemory:
         self._open_slot = np.full(m, -1, dtype=np.int64)  # slot awaiting its outcome
 
     def open(self, idx: np.ndarray, kin: np.ndarray, neighbour_zone: np.ndarray, link_state: np.ndarray,
-             target_state: np.ndarray, weights: np.ndarray) -> None:
-        """Start experiences for UAVs ``idx`` (k,): kinematic state (k, D), codes (k,), weights (k, 3)."""
+             target_state: np.ndarray) -> None:
+        """Start experiences for UAVs ``idx`` (k,): kinematic state (k, D), semantic codes (k,)."""
         idx = np.asarray(idx, dtype=np.int64)
         if idx.size == 0:
             return
@@ -51,24 +52,27 @@ class FewShotMemory:
         self.neighbour_zone[idx, slot] = neighbour_zone
         self.link_state[idx, slot] = link_state
         self.target_state[idx, slot] = target_state
-        self.weights[idx, slot] = weights
         self.valid[idx, slot] = False
         self.success[idx, slot] = False
         self.outcome[idx, slot] = np.nan
         self._open_slot[idx] = slot
         self.count[idx] += 1
 
-    def close(self, outcome: np.ndarray, crashed: np.ndarray, rho_thresh: float) -> None:
-        """Give every open experience its outcome: ``outcome`` (M,) interval reward,
-        ``crashed`` (M,) bool crash during the interval."""
-        has = self._open_slot >= 0
+    def close(self, idx: np.ndarray, outcome: np.ndarray, crashed: np.ndarray, weights: np.ndarray,
+              rho_thresh: float) -> None:
+        """Finish the open experiences of UAVs ``idx`` (k,): ``outcome`` (k,) interval reward,
+        ``crashed`` (k,) crash during the interval, ``weights`` (k, 3) α used. UAVs without an
+        open experience are skipped."""
+        idx = np.asarray(idx, dtype=np.int64)
+        has = self._open_slot[idx] >= 0
         if not has.any():
             return
-        idx = np.flatnonzero(has)
+        idx = idx[has]
         slot = self._open_slot[idx]
-        out = np.asarray(outcome, dtype=float)[idx]
+        out = np.asarray(outcome, dtype=float)[has]
         self.outcome[idx, slot] = out
-        self.success[idx, slot] = (~np.asarray(crashed, dtype=bool)[idx]) & (out >= rho_thresh)
+        self.weights[idx, slot] = np.asarray(weights, dtype=float)[has]
+        self.success[idx, slot] = (~np.asarray(crashed, dtype=bool)[has]) & (out >= rho_thresh)
         self.valid[idx, slot] = True
         self._open_slot[idx] = -1
 

@@ -67,13 +67,12 @@ def parse_weights(text: Optional[str]) -> ParsedWeights:
             return ParsedWeights(None, f"wrong_arity_{len(values)}")
         if not all(math.isfinite(v) for v in values):
             return ParsedWeights(None, "not_finite")
-        w = np.asarray(values, dtype=float)
-        clipped = bool((w < 0).any())
-        w = np.clip(w, 0.0, None)
-        total = float(w.sum())
+        clipped = any(v < 0.0 for v in values)
+        values = [v if v > 0.0 else 0.0 for v in values]
+        total = values[0] + values[1] + values[2]
         if total <= 0.0:
             return ParsedWeights(None, "all_zero")
-        return ParsedWeights(w / total, "clipped" if clipped else "ok")
+        return ParsedWeights(np.array([v / total for v in values]), "clipped" if clipped else "ok")
     return ParsedWeights(None, "no_list")
 
 

@@ -11,6 +11,7 @@ for one directive per zone, one line each: ``Z<k>: <Offload|Recall|Idle>``.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -62,9 +63,17 @@ def rationale(weights: Sequence[float]) -> str:
 
 
 def edge_example(neighbour_code: int, link_code: int, weights: Sequence[float]) -> str:
-    """One few-shot example sentence (paper's box wording)."""
+    """One few-shot example sentence (paper's box wording). Weights are rounded to the two
+    printed decimals first, so the rationale matches the numbers shown."""
+    w = np.round(np.asarray(weights, dtype=float), 2)
+    return _edge_example(int(neighbour_code), int(link_code), float(w[0]), float(w[1]), float(w[2]))
+
+
+@lru_cache(maxsize=4096)
+def _edge_example(neighbour_code: int, link_code: int, w1: float, w2: float, w3: float) -> str:
+    w = (w1, w2, w3)
     return (f"When Neighbor was {NEIGHBOUR_ZONES[neighbour_code]} and Link was {LINK_STATES[link_code]}, "
-            f"optimal weights were {format_weights(weights)} {rationale(weights)}.")
+            f"optimal weights were {format_weights(w)} {rationale(w)}.")
 
 
 def edge_examples_section(examples: Sequence[str]) -> str:

@@ -124,10 +124,11 @@ class SemanticState:
 
 
 def discretize(pos_m: np.ndarray, target_dist_m: np.ndarray, wr_mbps: np.ndarray, serving: np.ndarray,
-               th: SemanticThresholds) -> SemanticState:
+               th: SemanticThresholds, nearest: tuple[np.ndarray, np.ndarray] | None = None) -> SemanticState:
     """L(o) of all UAVs from positions (M,3) [m], target distances (M,) [m], WR (M,) [Mbps]
-    and serving node indices (M,)."""
-    ids, dist = nearest_neighbours(pos_m, th.sensing_range_m)
+    and serving node indices (M,). ``nearest = (ids (M,), dist_m (M,))`` of the nearest
+    neighbour in sensing range (-1 / inf: none) when already known, else computed."""
+    ids, dist = nearest if nearest is not None else nearest_neighbours(pos_m, th.sensing_range_m)
     return SemanticState(
         neighbour_id=ids, neighbour_dist_m=dist, neighbour_zone=neighbour_zone(dist, th),
         serving=np.asarray(serving, dtype=np.int64), wr_mbps=np.asarray(wr_mbps, dtype=float),

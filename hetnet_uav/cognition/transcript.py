@@ -36,7 +36,9 @@ class TranscriptWriter:
     """Appends records to a JSONL file, flushing after each. ``path=None`` keeps them in
     memory only (``records``)."""
 
-    def __init__(self, path: Optional[str | Path], keep_in_memory: bool = False):
+    def __init__(self, path: Optional[str | Path], keep_in_memory: bool = False, fast: bool = False):
+        """``fast=True``: the caller guarantees no NaN/inf floats (skips the clean-up pass)."""
+        self.fast = bool(fast)
         self.path = Path(path) if path is not None else None
         self.keep = keep_in_memory or path is None
         self.records: list[dict] = []
@@ -46,14 +48,19 @@ class TranscriptWriter:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._fh = open(self.path, "a", encoding="utf-8")
 
-    def write(self, record: dict) -> None:
-        rec = {k: _clean(v) for k, v in record.items()}
+    def write(self, record: dict, flush: bool = True) -> None:
+        rec = record if self.fast else {k: _clean(v) for k, v in record.items()}
         if self._fh is not None:
             self._fh.write(json.dumps(rec, ensure_ascii=False) + "\n")
-            self._fh.flush()
+            if flush:
+                self._fh.flush()
         if self.keep:
             self.records.append(rec)
         self.count += 1
+
+    def flush(self) -> None:
+        if self._fh is not None:
+            self._fh.flush()
 
     def close(self) -> None:
         if self._fh is not None:

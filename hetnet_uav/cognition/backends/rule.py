@@ -61,6 +61,9 @@ EDGE_TABLE = {  # (neighbour zone, link, target) -> weights; None = any
 }
 
 
+_TABLE_CACHE: dict = {}
+
+
 def table_weights(neighbour: str, link: str, target: str) -> np.ndarray:
     """The edge table above for one descriptor triple."""
     for (n, l, t), w in EDGE_TABLE.items():
@@ -80,19 +83,24 @@ class RuleEdgeBackend(LLMBackend):
         self.blend, self.model = float(example_blend), model
 
     def answer(self, prompt: str) -> str:
-        t, n, l = _TARGET.search(prompt), _NEIGHBOUR.search(prompt), _LINK.search(prompt)
+        state = next((ln for ln in prompt.split("\n") if ln.startswith("[Current State]")), prompt)
+        t, n, l = _TARGET.search(state), _NEIGHBOUR.search(state), _LINK.search(state)
         if t is None or n is None or l is None:
             return "I cannot read the current state."
         target, link = t.group(1), l.group(1)
         neighbour = n.group(1) or "Safe"
         assert neighbour in NEIGHBOUR_ZONES and link in LINK_STATES and target in TARGET_STATES
-        w = table_weights(neighbour, link, target)
-        same = [ex for ex in _EXAMPLE.findall(prompt) if ex[0] == neighbour and ex[1] == link]
-        if same and self.blend > 0.0:
-            mean = np.mean([[float(x) for x in ex[2].split(",")] for ex in same], axis=0)
-            w = (1.0 - self.blend) * w + self.blend * mean
-        w = np.round(w / w.sum(), 2)
-        return format_weights(w, brackets="[]")
+        w = _TABLE_CACHE.get((neighbour, link, target))
+        if w is None:
+            w = _TABLE_CACHE.setdefault((neighbour, link, target), tuple(float(x) for x in table_weights(neighbour, link, target)))
+        same = [ex[2] for ex in _EXAMPLE.findall(prompt) if ex[0] == neighbour and ex[1] == link] \
+            if self.blend > 0.0 and "When Neighbor was" in prompt else []
+        if same:
+            vals = [[float(x) for x in ex.split(",")] for ex in same]
+            mean = [sum(v[i] for v in vals) / len(vals) for i in range(3)]
+            w = tuple((1.0 - self.blend) * a + self.blend * b for a, b in zip(w, mean))
+        total = sum(w)
+        return format_weights([round(x / total, 2) for x in w], brackets="[]")
 
     def complete(self, request: Request) -> Completion:
         return Completion(self.answer(request.prompt))

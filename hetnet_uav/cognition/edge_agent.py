@@ -1,0 +1,128 @@
+"""The edge agents of all UAVs: semantic state, reflection trigger, few-shot retrieval,
+prompt building and answer parsing (paper Sec. IV-B, IV-D, Algorithm 1).
+
+Kinematic state used for retrieval: ``[x − x_target (3) [m], v · T_LLM (3) [m]]`` — the
+position relative to the UAV's own target (so experiences carry over between missions) and
+the distance the current velocity covers in one reflection interval, both in metres so
+that one Euclidean distance weighs them alike.
+
+Reflection trigger (``cognition.trigger``): ``threshold`` — the UAV's scalarized reward
+summed over the last full interval is below rho_thresh, or its nearest neighbour is in the
+Warning or Critical zone, or its link is in Hand-over; ``always`` — every UAV, every tick.
+A UAV whose previous call is still outstanding is not prompted again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .memory import FewShotMemory
+from .parsing import ParsedWeights, parse_weights
+from .prompts import _edge_example, build_edge_prompt, edge_current_state
+from .semantics import CRITICAL, HANDOVER, WARNING, SemanticState, SemanticThresholds, discretize
+
+KIN_DIM = 6
+
+
+@dataclass
+class EdgeTick:
+    """What one reflection tick produced."""
+
+    idx: np.ndarray  # (R,) UAVs prompted
+    prompts: list[str]
+    semantic: SemanticState
+    triggered: np.ndarray  # (M,) bool, before removing busy UAVs
+
+
+class EdgeAgents:
+    """Edge reflection of all M UAVs.
+
+    :param cfg: root config (``cognition``, ``scenario.d_safe_m``, ``env.observation``)
+    :param num_uavs: M
+    """
+
+    def __init__(self, cfg, num_uavs: int):
+        c = cfg.cognition
+        self.num_uavs = int(num_uavs)
+        self.th = SemanticThresholds.from_config(cfg)
+        self.k = int(c.memory_k)
+        self.trigger_mode = str(c.trigger)
+        if self.trigger_mode not in ("threshold", "always"):
+            raise ValueError(f"cognition.trigger={self.trigger_mode!r}; allowed: 'threshold', 'always'")
+        self.rho_thresh = float(c.rho_thresh)
+        self.t_llm_s = float(c.t_llm_s)
+        self.memory = FewShotMemory(self.num_uavs, int(c.memory_size), KIN_DIM)
+
+    # ------------------------------------------------------------------ state
+    def kinematic_state(self, snap: dict) -> np.ndarray:
+        """(M, 6) retrieval features (see module doc)."""
+        pos = np.asarray(snap["pos_m"], dtype=float)
+        return np.concatenate([pos - np.asarray(snap["target_m"], dtype=float),
+                               np.asarray(snap["vel_mps"], dtype=float) * self.t_llm_s], axis=1)
+
+    def semantic_state(self, snap: dict) -> SemanticState:
+        """L(o) of all UAVs from an env snapshot."""
+        pos = np.asarray(snap["pos_m"], dtype=float)
+        dist = snap.get("dist_to_target_m")
+        if dist is None:
+            dist = np.linalg.norm(np.asarray(snap["target_m"], dtype=float) - pos, axis=1)
+        nearest = None
+        if "neighbour_idx" in snap and "neighbour_dist_m" in snap:  # the env's sensing (same range)
+            ids = np.asarray(snap["neighbour_idx"])
+            if ids.ndim == 2 and ids.shape[1] >= 1:
+                d = np.asarray(snap["neighbour_dist_m"], dtype=float)[:, 0]
+                ok = np.asarray(snap.get("neighbour_in_range", np.isfinite(d)[:, None]), dtype=bool)[:, 0]
+                ok &= d <= self.th.sensing_range_m
+                nearest = (np.where(ok, ids[:, 0], -1).astype(np.int64), np.where(ok, d, np.inf))
+        return discretize(pos, dist, snap["wr_mbps"], snap["serving"], self.th, nearest)
+
+    def triggers(self, sem: SemanticState, interval_reward: np.ndarray, have_interval: np.ndarray) -> np.ndarray:
+        """(M,) bool: which UAVs reflect at this tick (see module doc)."""
+        if self.trigger_mode == "always":
+            return np.ones(self.num_uavs, dtype=bool)
+        low = np.asarray(have_interval, dtype=bool) & (np.asarray(interval_reward, dtype=float) < self.rho_thresh)
+        near = (sem.neighbour_zone == WARNING) | (sem.neighbour_zone == CRITICAL)
+        return low | near | (sem.link_state == HANDOVER)
+
+    # ------------------------------------------------------------------ memory
+    def close_interval(self, idx: np.ndarray, outcome: np.ndarray, crashed: np.ndarray, weights: np.ndarray) -> None:
+        """Outcome of the open experiences of UAVs ``idx`` (see ``FewShotMemory.close``)."""
+        self.memory.close(idx, outcome, crashed, weights, self.rho_thresh)
+
+    # ------------------------------------------------------------------ one tick
+    def tick(self, snap: dict, interval_reward: np.ndarray, have_interval: np.ndarray, busy: np.ndarray) -> EdgeTick:
+        """Open this interval's experiences and build the prompts of the reflecting UAVs.
+
+        Call :meth:`close_interval` for the interval that just ended first.
+        """
+        sem = self.semantic_state(snap)
+        kin = self.kinematic_state(snap)
+        everyone = np.arange(self.num_uavs)
+        trig = self.triggers(sem, interval_reward, have_interval)
+        idx = np.flatnonzero(trig & ~np.asarray(busy, dtype=bool))
+        slots, found = self.memory.retrieve(idx, kin[idx], self.k)
+        self.memory.open(everyone, kin, sem.neighbour_zone, sem.link_state, sem.target_state)
+        names = snap["node_names"]
+        mem = self.memory
+        # gather everything per prompt as Python scalars at once (vectorized), then format
+        rows = idx[:, None]
+        ex_w = np.round(mem.weights[rows, slots], 2).tolist()  # (R, K, 3)
+        ex_n = mem.neighbour_zone[rows, slots].tolist()
+        ex_l = mem.link_state[rows, slots].tolist()
+        found_l = found.tolist()
+        tgt, nid = sem.target_state[idx].tolist(), sem.neighbour_id[idx].tolist()
+        nzone, ndist = sem.neighbour_zone[idx].tolist(), sem.neighbour_dist_m[idx].tolist()
+        serv, link = sem.serving[idx].tolist(), sem.link_state[idx].tolist()
+        prompts = []
+        for r in range(idx.size):
+            state = edge_current_state(tgt[r], nid[r], nzone[r], ndist[r], names[serv[r]], link[r])
+            examples = [_edge_example(ex_n[r][j], ex_l[r][j], *ex_w[r][j])
+                        for j in range(len(found_l[r])) if found_l[r][j]]
+            prompts.append(build_edge_prompt(state, examples))
+        return EdgeTick(idx, prompts, sem, trig)
+
+    @staticmethod
+    def parse(answer) -> ParsedWeights:
+        return parse_weights(answer)

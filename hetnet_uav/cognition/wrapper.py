@@ -1,0 +1,351 @@
+"""``CognitiveSwarmEnv``: the two LLM tiers around a ``SwarmEnv`` (same array API).
+
+Per control step (T_fast): the wrapped env steps; interval sums (scalarized reward, α,
+crash) advance; at T_LLM ticks the edge agents of the triggered UAVs are prompted and at
+T_HAPS ticks the HAPS controller — all prompts of a tick go out at once; answers whose time
+has come (see :mod:`.scheduler`) are parsed and applied with ``env.set_weights`` /
+``env.apply_haps_directive``. Applied after the step that reaches step k + n, so the
+transition starting at k + n is the first one they govern (``info["alpha"]`` of the env
+shows it); the α feature inside the observation returned at step k + n still shows the
+old weights (the env computed it before), from k + n + 1 on the new ones.
+
+It reads only ``env.snapshot()``, ``env.meta_observation()`` and the step infos. Finished
+UAV-episode dicts gain ``llm_calls``, ``llm_failures``, ``llm_mean_latency_s`` (mean
+simulated latency of the flight's answered calls, None without any); the env already
+reports ``alpha_1..3``. Every step's info gains ``haps_macro_step`` (bool),
+``haps_macro_reward`` (mean R_T^HAPS over the last completed T_HAPS window, NaN before the
+first), ``haps_directives`` (Z,), ``llm_edge_calls`` / ``llm_haps_calls`` (calls sent this
+step) and ``llm_failures_step``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+
+from .backends import make_backend
+from .backends.base import Request
+from .edge_agent import EdgeAgents
+from .haps_controller import HapsController
+from .prompts import DIRECTIVES, format_weights
+from .scheduler import BackgroundLoop, CallScheduler, Resolution, interval_steps
+from .transcript import TRANSCRIPT_NAME, TranscriptWriter, prompt_hash
+
+FAILURE_OUTCOMES = ("error", "late_dropped", "timeout")
+
+
+class CognitiveSwarmEnv:
+    """Hierarchical LLM control around a ``SwarmEnv``.
+
+    :param env: the environment (``SwarmEnv`` array API)
+    :param cfg: root config (``method``, ``cognition``, ``llm``, ``scenario``, ``env``)
+    :param run_dir: where ``llm_transcript.jsonl`` goes (None: kept in memory only)
+    :param edge_backend, haps_backend: prebuilt backends instead of ``cfg.llm.*`` (tests)
+    """
+
+    def __init__(self, env, cfg, run_dir: Optional[str | Path] = None, edge_backend=None, haps_backend=None):
+        self.env, self.cfg = env, cfg
+        c = cfg.cognition
+        self.edge_on, self.haps_on = bool(cfg.method.edge_llm), bool(cfg.method.haps_llm)
+        self.num_uavs = int(env.num_uavs)
+        self.dt_s = float(env.dt_s)
+        self.n_llm = interval_steps(float(c.t_llm_s), self.dt_s)
+        self.n_haps = interval_steps(float(c.t_haps_s), self.dt_s)
+        self.edge = EdgeAgents(cfg, self.num_uavs)
+        self.haps = HapsController(int(env.num_zones))
+        self._loop: Optional[BackgroundLoop] = None
+        self.edge_backend = (edge_backend or make_backend(cfg.llm.edge, "edge", c)) if self.edge_on else None
+        self.haps_backend = (haps_backend or make_backend(cfg.llm.haps, "haps", c)) if self.haps_on else None
+        if any(b is not None and b.is_async for b in (self.edge_backend, self.haps_backend)):
+            self._loop = BackgroundLoop()
+        self.edge_sched = self._scheduler(self.edge_backend, float(c.t_edge_s), cfg.llm.edge) if self.edge_on else None
+        self.haps_sched = self._scheduler(self.haps_backend, float(c.t_cloud_s), cfg.llm.haps) if self.haps_on else None
+        path = None
+        if run_dir is not None and bool(c.get("write_transcript", True)):
+            path = Path(run_dir) / TRANSCRIPT_NAME
+        self.transcript = TranscriptWriter(path, fast=True)
+        m = self.num_uavs
+        # per-flight LLM counters (emitted with the finished UAV-episode)
+        self.flight_calls = np.zeros(m, dtype=np.int64)
+        self.flight_failures = np.zeros(m, dtype=np.int64)
+        self.flight_latency_sum_s = np.zeros(m)
+        self.flight_latency_n = np.zeros(m, dtype=np.int64)
+        # interval sums since the last edge tick
+        self._int_reward = np.zeros(m)
+        self._int_alpha = np.zeros((m, 3))
+        self._int_steps = np.zeros(m, dtype=np.int64)
+        self._int_crash = np.zeros(m, dtype=bool)
+        self._have_interval = np.zeros(m, dtype=bool)
+        self._haps_reward_sum, self._haps_reward_n = 0.0, 0
+        self.haps_macro_reward = math.nan
+        self.haps_directives = np.zeros(int(env.num_zones), dtype=np.int64)
+        self.totals = {"edge_calls": 0, "edge_failures": 0, "haps_calls": 0, "haps_failures": 0,
+                       "discarded": 0, "edge_applied": 0, "haps_applied": 0}
+        self.cognition_wall_s = 0.0  # wall time spent in this wrapper outside env.step
+        self._flushed_count = 0
+        self._closed = False
+
+    def _scheduler(self, backend, latency_s: float, bcfg) -> CallScheduler:
+        c = self.cfg.cognition
+        retries = int(bcfg.get("max_retries", 0))
+        budget = float(bcfg.get("timeout_s", 30.0)) * (retries + 1) + \
+            float(bcfg.get("retry_backoff_s", 0.5)) * (2 ** retries) + float(c.get("wait_margin_s", 5.0))
+        return CallScheduler(backend, latency_s, self.dt_s, str(c.latency_mode), str(c.on_late), self._loop, budget)
+
+    # ------------------------------------------------------------------ array API
+    def __getattr__(self, name: str) -> Any:  # num_nodes, spaces, split_action, ...
+        if name in ("env",):
+            raise AttributeError(name)
+        return getattr(self.env, name)
+
+    @property
+    def weights(self) -> np.ndarray:
+        return self.env.weights
+
+    def set_weights(self, alpha, idx=None) -> None:
+        self.env.set_weights(alpha, idx)
+
+    @property
+    def step_count(self) -> int:
+        return self.env.step_count
+
+    @property
+    def sim_time_s(self) -> float:
+        return self.env.sim_time_s
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Reset the env; outstanding calls are discarded; memory D^m is kept."""
+        obs, info = self.env.reset(seed=seed, options=options) if options is not None else self.env.reset(seed=seed)
+        t0 = time.perf_counter()
+        for sched in (self.edge_sched, self.haps_sched):
+            if sched is not None:
+                for r in sched.drain(0):
+                    r.status = "discarded"
+                    self._record(r, None, None)
+        m = self.num_uavs
+        for arr in (self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n,
+                    self._int_reward, self._int_alpha, self._int_steps, self._int_crash, self._have_interval):
+            arr[...] = 0
+        self.edge.memory._open_slot[:] = -1
+        self._haps_reward_sum, self._haps_reward_n = 0.0, 0
+        self.haps_macro_reward = math.nan
+        self.haps_directives = np.zeros(int(self.env.num_zones), dtype=np.int64)
+        extra = self._ticks(0, np.zeros(m, dtype=bool))
+        info.update(extra)
+        self.cognition_wall_s += time.perf_counter() - t0
+        return obs, info
+
+    def step(self, actions):
+        obs, r_vec, terminated, truncated, info = self.env.step(actions)
+        t0 = time.perf_counter()
+        step = int(self.env.step_count)
+        alpha = info.get("alpha")
+        if alpha is None:
+            alpha = np.asarray(self.env.weights)
+        scalar = info.get("scalar_reward")
+        if scalar is None:
+            scalar = (np.asarray(r_vec, dtype=float) * alpha).sum(axis=1)
+        self._int_reward += scalar
+        self._int_alpha += alpha
+        self._int_steps += 1
+        crash = info.get("crash")
+        self._int_crash |= np.asarray(crash, dtype=bool) if crash is not None else np.asarray(terminated, dtype=bool)
+        hr = info.get("haps_reward")
+        if hr is not None:
+            self._haps_reward_sum += float(hr)
+            self._haps_reward_n += 1
+        ended = np.logical_or(terminated, truncated)
+        if ended.any():
+            self._end_flights(np.flatnonzero(ended), info.get("episodes", ()))
+        info.update(self._ticks(step, ended))
+        self.cognition_wall_s += time.perf_counter() - t0
+        return obs, r_vec, terminated, truncated, info
+
+    # ------------------------------------------------------------------ internals
+    def _end_flights(self, idx: np.ndarray, episodes) -> None:
+        self.edge.close_interval(idx, self._int_reward[idx], self._int_crash[idx], self._mean_alpha(idx))
+        for ep in episodes:
+            u = int(ep["uav"])
+            ep["llm_calls"] = int(self.flight_calls[u])
+            ep["llm_failures"] = int(self.flight_failures[u])
+            n = int(self.flight_latency_n[u])
+            ep["llm_mean_latency_s"] = float(self.flight_latency_sum_s[u] / n) if n else None
+        if self.edge_sched is not None:
+            self.edge_sched.discard(idx.tolist())
+        for arr in (self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n,
+                    self._int_reward, self._int_alpha, self._int_steps, self._int_crash, self._have_interval):
+            arr[idx] = 0
+
+    def _mean_alpha(self, idx) -> np.ndarray:
+        n = np.maximum(self._int_steps[idx], 1)[:, None]
+        a = self._int_alpha[idx] / n
+        empty = self._int_steps[idx] == 0
+        if empty.any():
+            a[empty] = np.asarray(self.env.weights)[np.asarray(idx)[empty]]
+        return a
+
+    def _ticks(self, step: int, ended: np.ndarray) -> dict:
+        extra: dict[str, Any] = {"llm_edge_calls": 0, "llm_haps_calls": 0, "haps_macro_step": False}
+        fails_before = self.totals["edge_failures"] + self.totals["haps_failures"]
+        if step % self.n_llm == 0:
+            everyone = np.arange(self.num_uavs)
+            if step > 0:
+                self.edge.close_interval(everyone, self._int_reward, self._int_crash, self._mean_alpha(everyone))
+                self._have_interval = ~np.asarray(ended, dtype=bool) & (self._int_steps >= self.n_llm)
+            snap = self.env.snapshot() if self.edge_on else None
+            if self.edge_on:
+                busy = self.edge_sched.busy_mask(self.num_uavs)
+                tick = self.edge.tick(snap, self._int_reward, self._have_interval, busy)
+                if tick.idx.size:
+                    t_s = step * self.dt_s
+                    reqs = [Request("edge", int(u), p, t_s) for u, p in zip(tick.idx.tolist(), tick.prompts)]
+                    self.edge_sched.submit(reqs, step)
+                    self.flight_calls[tick.idx] += 1
+                    self.totals["edge_calls"] += len(reqs)
+                    extra["llm_edge_calls"] = len(reqs)
+            self._int_reward[:] = 0.0
+            self._int_alpha[:] = 0.0
+            self._int_steps[:] = 0
+            self._int_crash[:] = False
+        if step % self.n_haps == 0:
+            extra["haps_macro_step"] = True
+            if self._haps_reward_n:
+                self.haps_macro_reward = self._haps_reward_sum / self._haps_reward_n
+            self._haps_reward_sum, self._haps_reward_n = 0.0, 0
+            if self.haps_on and not self.haps_sched.busy(-1):
+                meta = self.env.meta_observation()
+                req = Request("haps", -1, self.haps.prompt(meta), step * self.dt_s, self.haps.num_zones)
+                tk = self.haps_sched.submit([req], step)[0]
+                tk.extra["haps_reward"] = self.haps_macro_reward
+                self.totals["haps_calls"] += 1
+                extra["llm_haps_calls"] = 1
+        if self.edge_sched is not None:
+            self._apply_edge(self.edge_sched.resolve(step))
+        if self.haps_sched is not None:
+            self._apply_haps(self.haps_sched.resolve(step))
+        if self.transcript.count != self._flushed_count:
+            self.transcript.flush()
+            self._flushed_count = self.transcript.count
+        extra["haps_macro_reward"] = self.haps_macro_reward
+        extra["haps_directives"] = self.haps_directives.copy()
+        extra["llm_failures_step"] = self.totals["edge_failures"] + self.totals["haps_failures"] - fails_before
+        return extra
+
+    def _apply_edge(self, resolutions: list[Resolution]) -> None:
+        if not resolutions:
+            return
+        ok_idx, ok_w = [], []
+        for r in resolutions:
+            u = r.ticket.request.caller
+            if r.status == "discarded":
+                self.totals["discarded"] += 1
+                self._record(r, None, None)
+                continue
+            parsed = None
+            if r.status == "apply" and r.completion is not None and r.completion.text is not None:
+                p = self.edge.parse(r.completion.text)
+                outcome = p.status
+                if p.ok:
+                    parsed = p.weights
+                    ok_idx.append(u)
+                    ok_w.append(p.weights)
+            elif r.status == "apply":
+                outcome = "error"
+            else:
+                outcome = r.status
+            failed = parsed is None
+            if failed:
+                self.flight_failures[u] += 1
+                self.totals["edge_failures"] += 1
+            if r.status == "apply":
+                self.flight_latency_sum_s[u] += (r.step - r.ticket.request_step) * self.dt_s
+                self.flight_latency_n[u] += 1
+            self._record(r, outcome, None if parsed is None else [float(x) for x in parsed])
+        if ok_idx:
+            self.env.set_weights(np.asarray(ok_w), np.asarray(ok_idx, dtype=np.int64))
+            self.totals["edge_applied"] += len(ok_idx)
+
+    def _apply_haps(self, resolutions: list[Resolution]) -> None:
+        for r in resolutions:
+            if r.status == "discarded":
+                self.totals["discarded"] += 1
+                self._record(r, None, None)
+                continue
+            parsed_names = None
+            if r.status == "apply" and r.completion is not None and r.completion.text is not None:
+                p = self.haps.parse(r.completion.text)
+                outcome = p.status
+                codes = p.directives if p.ok else None
+            else:
+                outcome = "error" if r.status == "apply" else r.status
+                codes = None
+            if codes is None:
+                self.totals["haps_failures"] += 1
+                codes = self.haps.fallback()
+            else:
+                parsed_names = [DIRECTIVES[int(d)] for d in codes]
+                self.totals["haps_applied"] += 1
+            self.env.apply_haps_directive(codes)
+            self.haps_directives = np.asarray(codes, dtype=np.int64).copy()
+            self._record(r, outcome, parsed_names)
+
+    def _record(self, r: Resolution, outcome: Optional[str], parsed) -> None:
+        t, c = r.ticket, r.completion
+        req = t.request
+        backend = self.edge_backend if req.tier == "edge" else self.haps_backend
+        status = outcome if outcome is not None else r.status
+        applied = r.status == "apply"
+        rec = {
+            "tier": req.tier, "caller": req.caller,
+            "caller_name": "HAPS" if req.caller < 0 else f"UAV-{req.caller}",
+            "sim_time_s": round(float(req.sim_time_s), 9), "request_step": t.request_step,
+            "resolved_step": r.step, "applied_step": r.step if applied else None,
+            "prompt": req.prompt, "prompt_sha256": prompt_hash(req.prompt),
+            "answer": None if c is None else c.text, "error": None if c is None else c.error,
+            "parsed": parsed, "outcome": status,
+            "failure": bool(parsed is None and r.status != "discarded" and r.status != "unresolved"),
+            "wall_latency_s": None if c is None else round(float(c.wall_latency_s), 6),
+            "sim_latency_s": round(float((r.step - t.request_step) * self.dt_s), 9) if applied else None,
+            "backend": getattr(backend, "name", None), "model": getattr(backend, "model", None),
+            "attempts": None if c is None else c.attempts,
+        }
+        if req.tier == "haps":
+            hr = t.extra.get("haps_reward")
+            rec["haps_reward"] = hr if hr is not None and math.isfinite(hr) else None
+        self.transcript.write(rec, flush=False)  # flushed once per step, see _ticks
+
+    # ------------------------------------------------------------------ reporting
+    def stats(self) -> dict:
+        """Run totals: calls, failures, applied answers, wall time waiting and in this layer."""
+        out = dict(self.totals)
+        out["wait_wall_s"] = sum(s.wait_wall_s for s in (self.edge_sched, self.haps_sched) if s is not None)
+        out["cognition_wall_s"] = self.cognition_wall_s
+        out["transcript_records"] = self.transcript.count
+        return out
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        step = int(getattr(self.env, "step_count", 0))
+        for sched in (self.edge_sched, self.haps_sched):
+            if sched is not None:
+                for r in sched.drain(step):
+                    self._record(r, None, None)
+        if self._loop is not None:
+            self._loop.close([b for b in (self.edge_backend, self.haps_backend) if b is not None and b.is_async])
+        self.transcript.close()
+        fn = getattr(self.env, "close", None)
+        if callable(fn):
+            fn()
+
+    def __del__(self):  # pragma: no cover - best effort
+        try:
+            if not self._closed and self._loop is not None:
+                self._loop.close()
+        except Exception:
+            pass
