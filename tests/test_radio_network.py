@@ -339,9 +339,15 @@ def test_numba_kernels_match_numpy_reference(extra):
         rng = np.random.default_rng(0)
         pos = rng.uniform([0, 0, 50], [1000, 1000, 250], (12, 3))
         out = [net.reset(pos)]
-        for _ in range(40):
+        for t in range(40):
             pos = np.clip(pos + rng.normal(0, 2, pos.shape), 0, [1000, 1000, 300])
+            if t == 10:  # the HAPS-directive hook on both paths
+                net.set_override(rng.integers(-1, net.num_nodes, 12), rng.random((12, net.num_nodes)) < 0.3)
+            if t == 25:
+                net.set_override(None, None)
             out.append(net.step(pos, rng.integers(-1, net.num_nodes, 12)))
+            if t == 30:
+                out.append(net.reset_uavs([1, 7], pos))
         return out, net.counters
 
     (a, ca), (b, cb) = run(True), run(False)
@@ -350,4 +356,6 @@ def test_numba_kernels_match_numpy_reference(extra):
             assert np.array_equal(getattr(x, f), getattr(y, f)), f
         for f in ("sinr_db", "rsrp_dbm", "rate_bps", "wr_mbps"):
             assert np.allclose(getattr(x, f), getattr(y, f), rtol=1e-9, atol=1e-9), f
-    assert np.array_equal(ca.uav_handovers, cb.uav_handovers)
+    for f in ("uav_steps", "uav_handovers", "uav_refused", "node_handovers_in", "node_handovers_out",
+              "node_refused", "node_overload_steps", "node_overload_uav_steps"):
+        assert np.array_equal(getattr(ca, f), getattr(cb, f)), f

@@ -110,3 +110,57 @@ def sinr_rates(rx_mw, noise_mw, interferers, load, loaded_only, serving, bandwid
         total += rate_out[m]
         wr_out[m] = rate_out[m] * 1e-6 - (penalty_mbps if handover[m] else 0.0)
     return demand, backhaul, total
+
+
+@njit(cache=True)
+def first_invalid_position(pos, size_m):  # pragma: no cover - compiled
+    """Index of the first UAV with a NaN/inf coordinate or one outside ``[0, size]``, else -1."""
+    for m in range(pos.shape[0]):
+        for k in range(3):
+            v = pos[m, k]
+            if not (v >= 0.0 and v <= size_m[k]):  # False for NaN too
+                return m
+    return -1
+
+
+@njit(cache=True)
+def first_invalid_request(req, num_nodes):  # pragma: no cover - compiled
+    """Index of the first request outside ``[-1, num_nodes)``, else -1."""
+    for m in range(req.shape[0]):
+        if req[m] < -1 or req[m] >= num_nodes:
+            return m
+    return -1
+
+
+@njit(cache=True)
+def associate(req, serving, forced, use_forced, forbidden, use_forbidden, target, move, refused):  # pragma: no cover
+    """Requests -> target node, granted move, refused (before hard admission), per UAV."""
+    for m in range(req.shape[0]):
+        t = serving[m] if req[m] < 0 else req[m]
+        is_forced = use_forced and forced[m] >= 0
+        if is_forced:
+            t = forced[m]
+        target[m] = t
+        want = t != serving[m]
+        blocked = want and use_forbidden and (not is_forced) and forbidden[m, t]
+        move[m] = want and not blocked
+        refused[m] = blocked
+
+
+@njit(cache=True)
+def update_counters(handover, refused, serving, old, target, overload, uav_steps, uav_handovers, uav_refused,
+                    node_in, node_out, node_refused, node_overload_steps, node_overload_uav_steps):  # pragma: no cover
+    """Add one step to the per-UAV and per-node counters (see ``RadioCounters``)."""
+    for m in range(handover.shape[0]):
+        uav_steps[m] += 1
+        if handover[m]:
+            uav_handovers[m] += 1
+            node_in[serving[m]] += 1
+            node_out[old[m]] += 1
+        if refused[m]:
+            uav_refused[m] += 1
+            node_refused[target[m]] += 1
+    for c in range(overload.shape[0]):
+        if overload[c] > 0:
+            node_overload_steps[c] += 1
+            node_overload_uav_steps[c] += overload[c]

@@ -148,6 +148,7 @@ class ITNTN:
         if self._use_numba:
             self._tbs_pattern_arr = np.array(self._tbs_pattern)
             self._no_normals = np.zeros((1, 1, 2))
+            self._no_forbidden = np.zeros((1, 1), dtype=bool)
 
         m = self.num_uavs
         self._arange = np.arange(m)
@@ -194,8 +195,10 @@ class ITNTN:
         """
         if self.last is None:
             raise RuntimeError("ITNTN.step() called before reset()")
-        pos = self._check_positions(pos_m)
-        req = self._check_requests(requested)
+        if self._use_numba:
+            pos, req = self._fast_checks(pos_m, requested)
+        else:
+            pos, req = self._check_positions(pos_m), self._check_requests(requested)
         m, n = self.num_uavs, self.num_nodes
         uniform = self.rng.random((m, n))
         normals = self.rng.standard_normal((m, n, 2)) if self._fading_on else None
@@ -212,7 +215,7 @@ class ITNTN:
 
         old = self.serving
         target, handover, refused = self._associate(req, rx_mw)
-        self.serving = np.where(handover, target, old)
+        self.serving = np.where(handover, target, old) if handover.any() else old
         if self.handover_interruption_s > 0:
             self._outage_left_s[handover] = self.handover_interruption_s
             lost_s = np.minimum(self._outage_left_s, self.dt_s)
@@ -221,6 +224,12 @@ class ITNTN:
         state = self._evaluate(rsrp, rx_mw, handover, refused)
 
         c = self.counters
+        if self._use_numba:
+            kernels.update_counters(handover, refused, self.serving, old, target, state.overload, c.uav_steps,
+                                    c.uav_handovers, c.uav_refused, c.node_handovers_in, c.node_handovers_out,
+                                    c.node_refused, c.node_overload_steps, c.node_overload_uav_steps)
+            self.last = state
+            return state
         c.uav_steps += 1
         c.uav_handovers += handover
         c.uav_refused += refused
@@ -322,6 +331,18 @@ class ITNTN:
         raise ValueError(f"pos_m[{m}] = {pos[m].tolist()} is outside the airspace "
                          f"[0, {size[0]}] x [0, {size[1]}] x [0, {size[2]}] m (UAV {m}): {bound}")
 
+    def _fast_checks(self, pos_m, requested):
+        """Compiled fast path of ``_check_positions`` + ``_check_requests`` (same errors)."""
+        pos = np.asarray(pos_m, dtype=float)
+        req = np.asarray(requested)
+        if pos.shape != (self.num_uavs, 3) or req.shape != (self.num_uavs,) or req.dtype.kind not in "iu":
+            return self._check_positions(pos), self._check_requests(req)
+        if kernels.first_invalid_position(pos, self.airspace_size_m) >= 0:
+            pos = self._check_positions(pos)  # raises with the message, or clips
+        if kernels.first_invalid_request(req, self.num_nodes) >= 0:
+            self._check_requests(req)  # raises
+        return pos, req
+
     def _check_requests(self, requested) -> np.ndarray:
         req = np.asarray(requested)
         if req.shape != (self.num_uavs,) or req.dtype.kind not in "iu":
@@ -391,18 +412,25 @@ class ITNTN:
     def _associate(self, req: np.ndarray, rx_mw: np.ndarray):
         """Requests -> (target, handover, refused), all ``(M,)``; C3 holds by construction."""
         serving = self.serving
-        target = np.where(req < 0, serving, req)
         forced = self.forced
-        if forced is not None:
-            target = np.where(forced >= 0, forced, target)
-        move = target != serving
-        refused = np.zeros_like(move)
-        if self.forbidden is not None:
-            blocked = move & self.forbidden[self._arange, target]
+        if self._use_numba:
+            m = self.num_uavs
+            target, move, refused = np.empty(m, np.int64), np.empty(m, bool), np.empty(m, bool)
+            kernels.associate(req, serving, self._arange if forced is None else forced, forced is not None,
+                              self._no_forbidden if self.forbidden is None else self.forbidden,
+                              self.forbidden is not None, target, move, refused)
+        else:
+            target = np.where(req < 0, serving, req)
             if forced is not None:
-                blocked &= forced < 0
-            refused |= blocked
-            move &= ~blocked
+                target = np.where(forced >= 0, forced, target)
+            move = target != serving
+            refused = np.zeros_like(move)
+            if self.forbidden is not None:
+                blocked = move & self.forbidden[self._arange, target]
+                if forced is not None:
+                    blocked &= forced < 0
+                refused |= blocked
+                move &= ~blocked
         if self._hard_admission and move.any():
             free = np.maximum(self.quota - np.bincount(serving, minlength=self.num_nodes), 0)
             admitted = self._admit(move, target, rx_mw[self._arange, target], free)
