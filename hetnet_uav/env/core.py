@@ -145,12 +145,12 @@ class SwarmEnv:
         """Positions handed to the radio, clipped into the airspace (a crashed UAV may be outside)."""
         return np.clip(self.swarm.pos_m, 0.0, self.airspace_size_m)
 
-    def _observe(self) -> np.ndarray:
+    def _observe(self, radio_pos=None) -> np.ndarray:
         sw, ln = self.swarm, self._link
         pos = np.asarray(sw.pos_m)
         self._neigh = nearest_neighbours(pos, self.obs_builder.k, self.obs_builder.range_m) \
-            if self.obs_builder.k > 0 else None
-        self._zone = self.zones.zone_of(self._radio_pos())
+            if self.obs_builder.k > 0 and "neighbours" in self.obs_builder.slices else None
+        self._zone = self.zones.zone_of(self._radio_pos() if radio_pos is None else radio_pos)
         x = ObservationInputs(
             pos_m=pos, vel_mps=np.asarray(sw.vel_mps), target_m=np.asarray(sw.target_m),
             serving=np.asarray(ln.serving), wr_mbps=np.asarray(ln.wr_mbps), sinr_db=np.asarray(ln.sinr_db),
@@ -177,7 +177,8 @@ class SwarmEnv:
 
         sim = self.swarm.step(prim)
         self._last_sim = sim
-        link = self.network.step(self._radio_pos(), node)
+        radio_pos = self._radio_pos()
+        link = self.network.step(radio_pos, node)
         self._link = link
         self.step_count += 1
 
@@ -196,7 +197,7 @@ class SwarmEnv:
         terminated = np.asarray(sim.crashed, dtype=bool).copy()
         truncated = (self.metrics.steps >= self.t_max_steps) & ~terminated
         ended = terminated | truncated
-        obs = self._observe()
+        obs = self._observe(radio_pos)
         load = np.asarray(link.load)
         info: dict[str, Any] = {
             "handover": handover, "rate_bps": rate, "wr_mbps": wr, "r_tran": r_tran, "crash": crash,

@@ -53,6 +53,7 @@ class HapsDirectives:
         self.keep = np.floor(float(haps_cfg.offload_load_fraction) * self.quota).astype(np.int64)
         self.fill = np.floor(float(haps_cfg.recall_load_fraction) * self.quota).astype(np.int64)
         self.directives = np.zeros(self.num_zones, dtype=np.int64)
+        self.active = False  # any zone not Idle
 
     def set(self, directives) -> None:
         """Set the directive of every zone, ``(Z,)`` ints in {0 Idle, 1 Offload, 2 Recall}."""
@@ -62,13 +63,11 @@ class HapsDirectives:
         if d.dtype.kind not in "iu" or d.min() < 0 or d.max() > 2:
             raise ValueError(f"directives={d.tolist()} must be ints in {{0 Idle, 1 Offload, 2 Recall}}")
         self.directives = d.astype(np.int64).copy()
+        self.active = bool(np.any(self.directives != IDLE))
 
     def reset(self) -> None:
         self.directives[:] = IDLE
-
-    @property
-    def active(self) -> bool:
-        return bool(np.any(self.directives != IDLE))
+        self.active = False
 
     def override(self, zone_of_uav: np.ndarray, serving: np.ndarray, load: np.ndarray,
                  sinr_db: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -62,28 +62,26 @@ def nearest_neighbours(pos_m: np.ndarray, k: int, sensing_range_m: float) -> tup
     :param k: K, neighbours per UAV.
     :param sensing_range_m: neighbours farther than this are masked out.
     :return: ``idx (M, K)`` int (index of the neighbour, -1 if none), ``dist_m (M, K)``
-        (inf if none), ``mask (M, K)`` bool (within range), nearest first.
+        (inf if none), ``mask (M, K)`` bool (within range), nearest first (ties: lower index).
     """
     m = pos_m.shape[0]
-    idx = np.full((m, k), -1, dtype=np.int64)
-    dist = np.full((m, k), np.inf)
     kk = min(k, m - 1)
-    if kk <= 0:
-        return idx, dist, np.zeros((m, k), dtype=bool)
+    if kk <= 0 or k <= 0:
+        return np.full((m, k), -1, dtype=np.int64), np.full((m, k), np.inf), np.zeros((m, k), dtype=bool)
     diff = pos_m[None, :, :] - pos_m[:, None, :]
     d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-    np.fill_diagonal(d, np.inf)
-    if kk < m - 1:
+    d.flat[:: m + 1] = np.inf
+    rows = np.arange(m)[:, None]
+    if 4 * kk < m:  # partial selection pays off only for large M
         part = np.argpartition(d, kk - 1, axis=1)[:, :kk]
-        pd = np.take_along_axis(d, part, axis=1)
-        order = np.argsort(pd, axis=1, kind="stable")
-        near = np.take_along_axis(part, order, axis=1)
+        near = part[rows, np.argsort(d[rows, part], axis=1, kind="stable")]
     else:
         near = np.argsort(d, axis=1, kind="stable")[:, :kk]
-    idx[:, :kk] = near
-    dist[:, :kk] = np.take_along_axis(d, near, axis=1)
-    mask = dist <= sensing_range_m
-    return idx, dist, mask
+    dist = d[rows, near]
+    if kk < k:
+        near = np.concatenate([near, np.full((m, k - kk), -1, dtype=near.dtype)], axis=1)
+        dist = np.concatenate([dist, np.full((m, k - kk), np.inf)], axis=1)
+    return near.astype(np.int64, copy=False), dist, dist <= sensing_range_m
 
 
 class ObservationBuilder:
@@ -102,6 +100,13 @@ class ObservationBuilder:
         self.k = int(obs_cfg.num_neighbours)
         self.range_m = float(obs_cfg.sensing_range_m)
         self.clip = float(obs_cfg.clip)
+        # plain floats: DictConfig attribute access is slow on the step path
+        self.v_scale = float(obs_cfg.velocity_scale_mps)
+        self.rates_scale = float(obs_cfg.rates_scale_rps)
+        self.rate_scale = float(obs_cfg.rate_scale_mbps)
+        self.sinr_scale = float(obs_cfg.sinr_scale_db)
+        self.rsrp_offset = float(obs_cfg.rsrp_offset_dbm)
+        self.rsrp_scale = float(obs_cfg.rsrp_scale_db)
         n = self.num_nodes
         widths = {
             "own_state": 6, "attitude": 7, "target": 4, "neighbours": 7 * self.k, "link": n + 1,
@@ -130,51 +135,54 @@ class ObservationBuilder:
 
         :param neighbours: optional precomputed ``nearest_neighbours(...)`` result.
         """
-        c = self.cfg
         m = x.pos_m.shape[0]
-        out = np.zeros((m, self.obs_dim), dtype=np.float64)
+        out = np.zeros((m, self.obs_dim), dtype=np.float32)
         s = self.slices
-        vs = float(c.velocity_scale_mps)
+        vs = self.v_scale
+        rows = np.arange(m)
         if "own_state" in s:
-            o = out[:, s["own_state"]]
-            o[:, 0:3] = 2.0 * x.pos_m / self.size_m - 1.0
-            o[:, 3:6] = x.vel_mps / vs
+            a = s["own_state"].start
+            out[:, a:a + 3] = x.pos_m * (2.0 / self.size_m) - 1.0
+            out[:, a + 3:a + 6] = x.vel_mps * (1.0 / vs)
         if "attitude" in s:
-            o = out[:, s["attitude"]]
-            o[:, 0:4] = x.quat_xyzw
-            o[:, 4:7] = x.rates_rps / float(c.rates_scale_rps)
+            a = s["attitude"].start
+            out[:, a:a + 4] = x.quat_xyzw
+            out[:, a + 4:a + 7] = x.rates_rps * (1.0 / self.rates_scale)
         if "target" in s:
-            o = out[:, s["target"]]
+            a = s["target"].start
             rel = x.target_m - x.pos_m
-            o[:, 0:3] = rel / self.size_m
-            o[:, 3] = np.sqrt(np.einsum("ij,ij->i", rel, rel)) / self.diag_m
+            out[:, a:a + 3] = rel / self.size_m
+            out[:, a + 3] = np.sqrt(np.einsum("ij,ij->i", rel, rel)) * (1.0 / self.diag_m)
         if "neighbours" in s:
             idx, _, mask = neighbours if neighbours is not None else nearest_neighbours(x.pos_m, self.k, self.range_m)
-            j = np.where(mask, idx, 0)
-            rel_p = (x.pos_m[j] - x.pos_m[:, None, :]) / self.range_m
-            rel_v = (x.vel_mps[j] - x.vel_mps[:, None, :]) / vs
-            feat = np.concatenate([rel_p, rel_v, np.ones((m, self.k, 1))], axis=2)
-            feat *= mask[:, :, None]
+            j = np.where(mask, idx, rows[:, None])  # absent -> self: relative features are exactly 0
+            feat = out[:, s["neighbours"]].reshape(m, self.k, 7)
+            feat[:, :, 0:3] = (x.pos_m[j] - x.pos_m[:, None, :]) * (1.0 / self.range_m)
+            feat[:, :, 3:6] = (x.vel_mps[j] - x.vel_mps[:, None, :]) * (1.0 / vs)
+            feat[:, :, 6] = mask
             out[:, s["neighbours"]] = feat.reshape(m, 7 * self.k)
         n = self.num_nodes
         if "link" in s:
-            o = out[:, s["link"]]
-            o[np.arange(m), x.serving] = 1.0
-            o[:, n] = x.wr_mbps / float(c.rate_scale_mbps)
+            a = s["link"].start
+            out[rows, a + x.serving] = 1.0
+            out[:, a + n] = x.wr_mbps * (1.0 / self.rate_scale)
         if "node_measurements" in s:
-            o = out[:, s["node_measurements"]]
-            o[:, :n] = x.sinr_db / float(c.sinr_scale_db)
-            o[:, n:] = (x.rsrp_dbm - float(c.rsrp_offset_dbm)) / float(c.rsrp_scale_db)
+            a = s["node_measurements"].start
+            out[:, a:a + n] = x.sinr_db * (1.0 / self.sinr_scale)
+            out[:, a + n:a + 2 * n] = (x.rsrp_dbm - self.rsrp_offset) * (1.0 / self.rsrp_scale)
         if "node_loads" in s:
-            out[:, s["node_loads"]] = (np.asarray(x.load, dtype=np.float64) / np.asarray(x.quota, dtype=np.float64))[None, :]
+            a = s["node_loads"].start
+            out[:, a:a + n] = np.asarray(x.load, dtype=np.float64) / np.asarray(x.quota, dtype=np.float64)
         if "weights" in s:
-            out[:, s["weights"]] = x.alpha
+            a = s["weights"].start
+            out[:, a:a + 3] = x.alpha
         if "haps_directive" in s:
-            o = out[:, s["haps_directive"]]
-            o[np.arange(m), x.directive] = 1.0
-        np.nan_to_num(out, copy=False, nan=0.0, posinf=self.clip, neginf=-self.clip)
+            a = s["haps_directive"].start
+            out[rows, a + x.directive] = 1.0
         np.clip(out, -self.clip, self.clip, out=out)
-        return out.astype(np.float32)
+        if not np.isfinite(out).all():  # e.g. -inf dB SINR of an unreachable node
+            np.nan_to_num(out, copy=False, nan=0.0, posinf=self.clip, neginf=-self.clip)
+        return out
 
     def feature_names(self) -> list[str]:
         """One name per column, for debugging and docs."""

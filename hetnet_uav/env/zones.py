@@ -54,8 +54,9 @@ class ZoneMap:
         if self.mode == "tbs_voronoi":
             if self.tbs_xy_m.shape[0] == 0:
                 return np.zeros(m, dtype=np.int64)
-            d2 = ((pos[:, None, :2] - self.tbs_xy_m[None, :, :]) ** 2).sum(-1)
-            return np.argmin(d2, axis=1).astype(np.int64)
+            dx = pos[:, 0:1] - self.tbs_xy_m[:, 0]
+            dy = pos[:, 1:2] - self.tbs_xy_m[:, 1]
+            return np.argmin(dx * dx + dy * dy, axis=1)
         gx, gy = self.grid
         ix = np.clip((pos[:, 0] / self.size_m[0] * gx).astype(np.int64), 0, gx - 1)
         iy = np.clip((pos[:, 1] / self.size_m[1] * gy).astype(np.int64), 0, gy - 1)

@@ -1,0 +1,107 @@
+"""Benchmark: full environment steps (physics + radio + observations + rewards) in UAV-steps/s.
+
+``run()`` returns records ``{"bench", "backend", "num_uavs", "value", "unit"}``:
+
+- ``env_step``: UAV-steps per second of :meth:`SwarmEnv.step` under uniformly random
+  hybrid actions (handovers, crashes and respawns included), after a warm-up (JIT);
+- ``env_step_sim_us`` / ``env_step_radio_us`` / ``env_step_env_us``: where the time of one
+  vector step goes (swarm step + respawn, radio step + reset_uavs, the rest: override,
+  observations, rewards, metrics), in microseconds per vector step.
+
+``profile=True`` additionally prints a pyinstrument profile of the largest M.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+class _Timed:
+    """Proxy that adds the wall time of selected method calls to ``seconds``."""
+
+    def __init__(self, obj, methods):
+        self._obj, self._methods, self.seconds = obj, set(methods), 0.0
+
+    def __getattr__(self, name):
+        attr = getattr(self._obj, name)
+        if name not in self._methods:
+            return attr
+
+        def timed(*a, **k):
+            t = time.perf_counter()
+            try:
+                return attr(*a, **k)
+            finally:
+                self.seconds += time.perf_counter() - t
+
+        return timed
+
+
+def _make_env(num_uavs: int, num_tbs: int, backend: str, overrides=()):
+    from hetnet_uav.config import compose
+    from hetnet_uav.env.core import SwarmEnv
+
+    cfg = compose([f"scenario.num_uavs={num_uavs}", f"scenario.num_tbs={num_tbs}", f"physics={backend}",
+                   *overrides])
+    return SwarmEnv(cfg)
+
+
+def run(num_uavs=(5, 10, 20, 30), quick: bool = False, num_tbs: int = 4, backend: str = "dyn",
+        steps: int | None = None, profile: bool = False, overrides=(), **_ignored) -> list[dict]:
+    """Time ``steps`` vector steps for every M in ``num_uavs`` (quick: fewer steps).
+
+    :param num_tbs: B. :param backend: physics backend. :param overrides: extra config overrides.
+    """
+    n_steps = steps or (200 if quick else 2000)
+    records = []
+    for m in num_uavs:
+        env = _make_env(int(m), num_tbs, backend, overrides)
+        env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        actions = rng.integers(0, env.n_actions, (n_steps + 50, int(m)))
+        for a in actions[:50]:  # warm-up: numba compilation, caches
+            env.step(a)
+        sim = _Timed(env.swarm, ("step", "respawn"))
+        net = _Timed(env.network, ("step", "reset_uavs", "set_override"))
+        env.swarm, env.network = sim, net
+        t0 = time.perf_counter()
+        for a in actions[50:]:
+            env.step(a)
+        wall = time.perf_counter() - t0
+        env.swarm, env.network = sim._obj, net._obj
+        per_step_us = 1e6 * wall / n_steps
+        sim_us, radio_us = 1e6 * sim.seconds / n_steps, 1e6 * net.seconds / n_steps
+        base = {"backend": backend, "num_uavs": int(m)}
+        records += [
+            {"bench": "env_step", **base, "value": n_steps * int(m) / wall, "unit": "UAV-steps/s"},
+            {"bench": "env_step_sim_us", **base, "value": sim_us, "unit": "us/vector-step"},
+            {"bench": "env_step_radio_us", **base, "value": radio_us, "unit": "us/vector-step"},
+            {"bench": "env_step_env_us", **base, "value": per_step_us - sim_us - radio_us, "unit": "us/vector-step"},
+        ]
+        env.close()
+    if profile:
+        _profile(int(max(num_uavs)), num_tbs, backend, n_steps, overrides)
+    return records
+
+
+def _profile(m: int, num_tbs: int, backend: str, n_steps: int, overrides=()) -> None:
+    from pyinstrument import Profiler
+
+    env = _make_env(m, num_tbs, backend, overrides)
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).integers(0, env.n_actions, (n_steps + 50, m))
+    for a in actions[:50]:
+        env.step(a)
+    prof = Profiler(interval=0.0002)
+    prof.start()
+    for a in actions[50:]:
+        env.step(a)
+    prof.stop()
+    print(prof.output_text(unicode=False, color=False, show_all=False))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    for r in run():
+        print(r)
