@@ -88,7 +88,8 @@ def test_rate_of_known_sinr_with_equal_sharing():
 
 @pytest.mark.parametrize("cross_tier", [False, True])
 def test_interference_sum_two_cochannel_tbs(cross_tier):
-    overrides = DETERMINISTIC + [f"radio.cross_tier_interference={str(cross_tier).lower()}"]
+    overrides = DETERMINISTIC + [f"radio.cross_tier_interference={str(cross_tier).lower()}",
+                                 "radio.interference_from=all"]  # full buffer: every node transmits
     net = make_net(1, 2, overrides)  # TBSs at (250, 500, 25) and (750, 500, 25)
     assert np.allclose(net.node_pos_m[:2], [[250, 500, 25], [750, 500, 25]])
     uav = (400.0, 500.0, 25.0)
@@ -105,12 +106,15 @@ def test_interference_sum_two_cochannel_tbs(cross_tier):
 
 
 def test_interference_only_from_loaded_nodes():
-    net = make_net(1, 2, DETERMINISTIC + ["radio.interference_from=loaded"])
-    uav = np.array([[400.0, 500.0, 25.0]])
+    net = make_net(2, 2, DETERMINISTIC + ["radio.interference_from=loaded"])
+    uav = np.array([[400.0, 500.0, 25.0], [900.0, 500.0, 25.0]])
     net.reset(uav)
-    state = net.step(uav, np.array([0]))  # TBS-2 serves nobody: it does not transmit
     p1 = mw(40.0 + TBS_GAIN_HORIZON_DBI - fspl_db(150.0, 2.1e9))
+    p2 = mw(40.0 + TBS_GAIN_HORIZON_DBI - fspl_db(350.0, 2.1e9))
+    state = net.step(uav, np.array([0, 2]))  # TBS-2 serves nobody: it does not transmit
     assert state.sinr_db[0, 0] == pytest.approx(10 * math.log10(p1 / mw(NOISE_DBM)), abs=1e-6)
+    state = net.step(uav, np.array([0, 1]))  # now UAV 1 is on TBS-2: it interferes with UAV 0
+    assert state.sinr_db[0, 0] == pytest.approx(10 * math.log10(p1 / (mw(NOISE_DBM) + p2)), abs=1e-6)
 
 
 def test_haps_backhaul_cap_never_exceeded():
@@ -299,7 +303,7 @@ def test_override_forced_and_forbidden():
 
 
 def test_reset_uavs_attaches_best_node_and_clears_counters():
-    net = make_net(3, 4, DETERMINISTIC)
+    net = make_net(3, 4, DETERMINISTIC + ["radio.interference_from=all"])
     pos = np.array([[250.0, 250.0, 80.0], [750.0, 250.0, 80.0], [500.0, 500.0, 200.0]])
     net.reset(pos)
     net.step(pos, np.array([3, 2, 1]))

@@ -31,7 +31,7 @@ channel:
   fading_correlation: 0.9
   noise_psd_dbm_hz: -174.0   # N_0, noise power spectral density [dBm/Hz]
 cross_tier_interference: false   # true: TBS and HAPS tiers share spectrum and interfere
-interference_from: all           # all: full-buffer co-channel nodes; loaded: only nodes serving >= 1 UAV
+interference_from: loaded        # loaded: nodes serving >= 1 UAV ("active", eq. 1); all: full buffer
 bandwidth_sharing: equal
 admission: soft
 handover_penalty_mbps: 5.0   # gamma, handover penalty coefficient

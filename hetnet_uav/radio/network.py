@@ -455,13 +455,15 @@ class ITNTN:
         return admitted
 
     def _best_nodes(self, rx_mw: np.ndarray, load: np.ndarray) -> np.ndarray:
-        """Initial association of ``k`` UAVs (rows of ``rx_mw``), every node transmitting.
+        """Initial association of ``k`` UAVs (rows of ``rx_mw``) given the other UAVs' ``load``.
 
+        SINR as in eq. (1) with ``radio.interference_from``: ``all`` counts every node as
+        transmitting; ``loaded`` only nodes already serving someone (``load > 0``).
         Soft admission: best SINR. Hard admission: in rounds over each UAV's preference
         list (N rounds, vectorized over UAVs) within the free quota ``Q_c - load``, the
         strongest first; UAVs left over when all nodes are full take their best node.
         """
-        sinr = self._sinr(rx_mw, None)
+        sinr = self._sinr(rx_mw, load)  # 'all': every node transmits; 'loaded': only nodes with users
         best = np.argmax(sinr, axis=1)
         if not self._hard_admission:
             return best
