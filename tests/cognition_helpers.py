@@ -4,6 +4,7 @@ scripted LLM backends. Not a test module."""
 from __future__ import annotations
 
 import asyncio
+import functools
 import time
 
 import numpy as np
@@ -35,7 +36,7 @@ class FakeSwarmEnv:
         self.quota = np.full(self.num_nodes, 5, dtype=np.int64)
         self.zone_counts = np.zeros(num_zones, dtype=np.int64)
         self.directives_log: list[tuple[int, list[int]]] = []
-        self.weights_log: list[np.ndarray] = []
+        self.weights_log: list[np.ndarray] = []  # filled by tests
         self.end_at: dict[int, list[int]] = {}
         self.step_count = 0
 
@@ -67,7 +68,6 @@ class FakeSwarmEnv:
             self.weights[ended] = self.default_alpha
         info = {"scalar_reward": scalar, "alpha": alpha, "crash": term.copy(), "haps_reward": 1.0,
                 "episodes": episodes}
-        self.weights_log.append(self.weights.copy())
         return np.zeros((self.num_uavs, 4), dtype=np.float32), r, term, np.zeros(self.num_uavs, dtype=bool), info
 
     def snapshot(self):
@@ -120,6 +120,12 @@ class SlowAsyncBackend(LLMBackend):
 
 
 def cfg_for(*overrides, num_uavs=3):
+    """Composed config (cached: Hydra's compose costs about a second; do not mutate)."""
+    return _cfg(tuple(overrides), num_uavs)
+
+
+@functools.lru_cache(maxsize=64)
+def _cfg(overrides, num_uavs):
     from hetnet_uav.config import compose
 
     return compose([f"scenario.num_uavs={num_uavs}", "method=hier_llm", *overrides])
