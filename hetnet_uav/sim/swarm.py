@@ -11,8 +11,14 @@ import numpy as np
 from .airframe import Airframe
 from .airspace import Airspace, events_kernel
 from .backends import make_backend
-from .control import CascadedPID
+from .backends.dyn import DynBackend, _dyn_kernel_jit
+from .control import CascadedPID, _pid_kernel_jit
 from .primitives import PrimitiveTable
+
+try:
+    from numba import njit
+except ImportError:  # pragma: no cover
+    njit = None
 
 _LEVEL = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -52,6 +58,39 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return v
 
 
+def _fused_step(ids, velocity_mode, vel_table, amot_table, hover_rpm, max_rpm, pos, quat, vel, rates, rpm, a_mot,
+                integ, gains, n_sub, h, phys, diverged, target, size, d_safe, cos_flip, radius, obs_min, obs_max,
+                flags, dist, pairs, v_cmd):  # pragma: no cover - compiled
+    """One swarm step in one compiled call: primitives -> rpm (PID or pattern) -> a_mot ->
+    dyn substeps -> events. Same kernels as the modular path; returns the number of
+    separation pairs, or -1 for a primitive id out of range."""
+    n_prim = vel_table.shape[0]
+    for m in range(ids.shape[0]):
+        if ids[m] < 0 or ids[m] >= n_prim:
+            return -1
+    if velocity_mode:
+        for m in range(ids.shape[0]):
+            for k in range(3):
+                v_cmd[m, k] = vel_table[ids[m], k]
+        _pid_kernel_jit(vel, quat, rates, v_cmd, integ, gains, rpm)
+    else:
+        for m in range(ids.shape[0]):
+            for i in range(4):
+                r = hover_rpm + amot_table[ids[m], i] * (max_rpm - hover_rpm)
+                rpm[m, i] = min(max(r, 0.0), max_rpm)
+    span = max_rpm - hover_rpm
+    for m in range(ids.shape[0]):
+        for i in range(4):
+            a_mot[m, i] = min(max((rpm[m, i] - hover_rpm) / span, -1.0), 1.0)
+    _dyn_kernel_jit(pos, quat, vel, rates, rpm, n_sub, h, phys, diverged)
+    return events_kernel(pos, quat, target, diverged, size, d_safe, cos_flip, radius, obs_min, obs_max,
+                         flags, dist, pairs)
+
+
+_fused_step_jit = (njit(cache=True)(_fused_step)
+                   if njit is not None and _dyn_kernel_jit is not None and events_kernel is not None else None)
+
+
 class QuadSwarm:
     """M quadrotors flying missions in the airspace, driven by motion primitives.
 
@@ -79,10 +118,16 @@ class QuadSwarm:
         self._flags = np.zeros((m, 7), dtype=bool)
         self._dist = np.zeros(m)
         self._pairs = np.zeros((m * (m - 1) // 2, 2), dtype=np.int64)
+        self._v_cmd = np.zeros((m, 3))
+        self._fused = (self._use_numba and _fused_step_jit is not None and isinstance(self.backend, DynBackend)
+                       and self.backend.use_numba)
+        if self._fused:  # one rpm buffer shared with the backend
+            self._rpm = self.backend.rpm
+            self._rpm[:] = self.airframe.hover_rpm
         self._target = np.zeros((m, 3))
         self._spawn = np.zeros((m, 3))
         self._a_mot = np.zeros((m, 4))
-        self._rpm = np.full((m, 4), self.airframe.hover_rpm)
+        self._rpm = np.full((m, 4), self.airframe.hover_rpm)  # replaced below if fused
         self._seed = int(seed)
         self.rng = np.random.default_rng(self._seed)
         self.step_count = 0
@@ -157,6 +202,8 @@ class QuadSwarm:
 
     def step(self, primitive: Any) -> SimStep:
         """Apply motion primitives ``(M,)`` (ids into ``primitive_names``) for one ``dt_s``."""
+        if self._fused:
+            return self._step_fused(primitive)
         rpm = self.command_rpm(primitive)
         self._rpm[:] = rpm
         af = self.airframe
@@ -168,6 +215,27 @@ class QuadSwarm:
         self.step_count += 1
         return self.events()
 
+    def _step_fused(self, primitive: Any) -> SimStep:
+        ids = primitive
+        if not (isinstance(ids, np.ndarray) and ids.dtype == np.int64 and ids.shape == (self.num_uavs,)):
+            ids = self.primitives.check(primitive, self.num_uavs).astype(np.int64)
+        b, sp, af, c = self.backend, self.airspace, self.airframe, self.controller
+        n = _fused_step_jit(ids, self.mode == "velocity", self.primitives.velocity_mps, self.primitives.a_mot,
+                            af.hover_rpm, af.max_rpm, b.pos_m, b.quat_xyzw, b.vel_mps, b.rates_rps, self._rpm,
+                            self._a_mot, c.integral, c._g, b.substeps, b.sub_dt_s, b._p, b.diverged, self._target,
+                            sp.size_m, sp.d_safe_m, self._cos_flip, self.target_radius_m, sp.obstacle_min_m,
+                            sp.obstacle_max_m, self._flags, self._dist, self._pairs, self._v_cmd)
+        if n < 0:
+            self.primitives.check(ids, self.num_uavs)  # raises the precise message
+        self.step_count += 1
+        return self._simstep(n)
+
+    def _simstep(self, n: int) -> SimStep:
+        f = self._flags.copy()
+        return SimStep(a_mot=self._a_mot.copy(), separation=f[:, 0], separation_pairs=self._pairs[:n].copy(),
+                       ground=f[:, 1], out_of_bounds=f[:, 2], obstacle=f[:, 3], flipped=f[:, 4],
+                       crashed=f[:, 5], dist_to_target_m=self._dist.copy(), reached=f[:, 6])
+
     def events(self) -> SimStep:
         """Events and distances of the current state (what :meth:`step` returns)."""
         b, sp = self.backend, self.airspace
@@ -177,10 +245,7 @@ class QuadSwarm:
             n = events_kernel(pos, q, self._target, b.diverged, sp.size_m, sp.d_safe_m, self._cos_flip,
                               self.target_radius_m, sp.obstacle_min_m, sp.obstacle_max_m, f, self._dist,
                               self._pairs)
-            f = f.copy()
-            return SimStep(a_mot=self._a_mot.copy(), separation=f[:, 0], separation_pairs=self._pairs[:n].copy(),
-                           ground=f[:, 1], out_of_bounds=f[:, 2], obstacle=f[:, 3], flipped=f[:, 4],
-                           crashed=f[:, 5], dist_to_target_m=self._dist.copy(), reached=f[:, 6])
+            return self._simstep(n)
         separation, pairs = sp.separation(pos)
         ground = sp.ground(pos)
         oob = sp.out_of_bounds(pos)

@@ -49,7 +49,7 @@ def _params(af: Airframe, cfg: Any) -> np.ndarray:
         af.ixx, af.iyy, af.izz, af.drag_coeff_xy, af.drag_coeff_z,
         1.0 if cfg.drag else 0.0, 1.0 if cfg.ground_effect else 0.0,
         af.gnd_eff_coeff, af.prop_radius_m, af.gnd_eff_h_clip_m,
-        DIVERGED_SPEED_MPS, DIVERGED_RATE_RPS, DIVERGED_POS_M,
+        DIVERGED_SPEED_MPS, DIVERGED_RATE_RPS, DIVERGED_POS_M, af.gnd_eff_h_max_m,
     ])
 
 
@@ -58,7 +58,7 @@ def _dyn_kernel(pos, quat, vel, rates, rpm, n_sub, h, p, diverged):  # pragma: n
     mass, g, kf, km, l = p[0], p[1], p[2], p[3], p[4]
     ixx, iyy, izz, cdxy, cdz = p[5], p[6], p[7], p[8], p[9]
     drag_on, ge_on, ge_c, prop_r, h_clip = p[10], p[11], p[12], p[13], p[14]
-    v_max, w_max, x_max = p[15], p[16], p[17]
+    v_max, w_max, x_max, ge_h_max = p[15], p[16], p[17], p[18]
     # rotor hub coordinates in the body frame (X configuration, rotors 0..3)
     rx = (l, -l, -l, l)
     ry = (l, l, -l, -l)
@@ -85,7 +85,7 @@ def _dyn_kernel(pos, quat, vel, rates, rpm, n_sub, h, p, diverged):  # pragma: n
             r21 = 2 * (qy * qz + qx * qw)
             r22 = 1 - 2 * (qx * qx + qy * qy)
             g0, g1, g2, g3 = 0.0, 0.0, 0.0, 0.0
-            if ge_on > 0.0 and r22 > 0.0:
+            if ge_on > 0.0 and r22 > 0.0 and pz < ge_h_max:
                 for i in range(4):
                     hp = pz + r20 * rx[i] + r21 * ry[i]
                     if hp < h_clip:

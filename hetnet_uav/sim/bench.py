@@ -1,0 +1,109 @@
+"""Simulator benchmark: drone-steps per second (20 Hz control steps x UAVs).
+
+``bench="sim_step"`` times :meth:`QuadSwarm.step` (primitive -> cascaded PID -> physics
+substeps -> events), with crashed UAVs respawned, one process. With ``breakdown=True``
+the dyn backend's step is also split into its stages (``sim_stage:<stage>``, us/step).
+A backend that cannot be built (e.g. gym-pybullet-drones absent) is skipped with a note
+on stderr and no record.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Iterable
+
+import numpy as np
+
+
+def _swarm(backend: str, m: int, overrides: Iterable[str] = ()):
+    from hetnet_uav.config import compose
+    from hetnet_uav.sim.swarm import QuadSwarm
+
+    cfg = compose([f"physics={backend}", f"scenario.num_uavs={m}", *overrides])
+    return QuadSwarm(cfg.physics, cfg.scenario, seed=0)
+
+
+def _time_swarm(sw, seconds: float, rng: np.random.Generator) -> float:
+    """Drone-steps per second of ``sw.step`` over about ``seconds`` of wall time."""
+    m = sw.num_uavs
+    prims = rng.integers(0, sw.num_primitives, (64, m))
+    sw.step(prims[0])  # warm-up (numba loads its cache / compiles here)
+    steps, t0 = 0, time.perf_counter()
+    deadline = t0 + seconds
+    while True:
+        for k in range(20):
+            st = sw.step(prims[(steps + k) % 64])
+            if st.crashed.any():
+                sw.respawn(np.nonzero(st.crashed)[0])
+        steps += 20
+        now = time.perf_counter()
+        if now >= deadline:
+            return steps * m / (now - t0)
+
+
+def _breakdown(sw, n: int) -> dict:
+    """Mean wall time (us) per control step of each stage of the dyn swarm step."""
+    m = sw.num_uavs
+    prim = np.ones(m, dtype=np.int64)
+    stages = {
+        "controller": lambda: sw.command_rpm(prim),
+        "physics": lambda: sw.backend.step_unchecked(sw._rpm),
+        "events": lambda: sw.events(),
+    }
+    out = {}
+    for name, fn in stages.items():
+        fn()
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        out[name] = (time.perf_counter() - t0) / n * 1e6
+    t0 = time.perf_counter()
+    for _ in range(n):
+        sw.step(prim)
+    out["total"] = (time.perf_counter() - t0) / n * 1e6
+    return out
+
+
+def run(num_uavs=(5, 10, 20, 30), quick: bool = False, backends=("dyn", "pybullet"), seconds: float | None = None,
+        breakdown: bool = True, seed: int = 0, **_ignored) -> list[dict]:
+    """Benchmark records ``{"bench", "backend", "num_uavs", "value", "unit"}``.
+
+    :param num_uavs: swarm sizes M
+    :param quick: short timing windows (0.3 s instead of 2 s)
+    :param backends: physics backends to time (``dyn``, ``pybullet``, ``gpd``)
+    :param seconds: timing window per (backend, M), overrides ``quick``
+    :param breakdown: also report the dyn step's stages (us/step)
+    """
+    if isinstance(num_uavs, int):
+        num_uavs = (num_uavs,)
+    if isinstance(backends, str):
+        backends = (backends,)
+    window = float(seconds) if seconds is not None else (0.3 if quick else 2.0)
+    records: list[dict] = []
+    for backend in backends:
+        for m in num_uavs:
+            try:
+                sw = _swarm(backend, int(m))
+            except Exception as exc:  # optional backend missing: a note, no record
+                from hetnet_uav.config import one_line_error
+
+                print(f"bench sim: skipping backend {backend!r}: {one_line_error(exc)}", file=sys.stderr)
+                break
+            try:
+                rate = _time_swarm(sw, window, np.random.default_rng(seed))
+                records.append({"bench": "sim_step", "backend": backend, "num_uavs": int(m), "value": rate,
+                                "unit": "drone-steps/s"})
+                if breakdown and backend == "dyn":
+                    n = 500 if quick else 3000
+                    for stage, us in _breakdown(sw, n).items():
+                        records.append({"bench": f"sim_stage:{stage}", "backend": backend, "num_uavs": int(m),
+                                        "value": us, "unit": "us/step"})
+            finally:
+                sw.close()
+    return records
+
+
+if __name__ == "__main__":  # pragma: no cover
+    for r in run(quick="--quick" in sys.argv):
+        print(r)
