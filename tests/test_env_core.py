@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -14,8 +15,13 @@ from test_env_fakes import FixedNetwork, KinematicSwarm
 M = 5
 
 
+@functools.lru_cache(maxsize=None)
+def cfg_of(*overrides):
+    return compose(list(overrides))
+
+
 def make_env(m=M, overrides=(), num_tbs=2, **swarm_kw):
-    cfg = compose([f"scenario.num_uavs={m}", f"scenario.num_tbs={num_tbs}", *overrides])
+    cfg = cfg_of(f"scenario.num_uavs={m}", f"scenario.num_tbs={num_tbs}", *overrides)
     env = SwarmEnv(cfg, swarm=KinematicSwarm(m, **swarm_kw), network=FixedNetwork(m, num_tbs=num_tbs))
     return env
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 
@@ -16,8 +17,14 @@ from hetnet_uav.env.vec import SwarmVecEnv
 SPEED_OF_LIGHT_MPS = 299_792_458.0
 
 
+@functools.lru_cache(maxsize=None)
+def cfg_of(*overrides):
+    """Composed (read-only) config; cached because composing takes ~0.5 s."""
+    return compose(list(overrides))
+
+
 def env_of(*overrides):
-    return SwarmEnv(compose(list(overrides)))
+    return SwarmEnv(cfg_of(*overrides))
 
 
 def stay(env, primitive=0):
@@ -30,7 +37,7 @@ def stay(env, primitive=0):
 def test_parallel_api_test(m):
     from pettingzoo.test import parallel_api_test
 
-    par = HMOPOMDPParallelEnv(compose([f"scenario.num_uavs={m}", "scenario.t_max_s=0.5"]))
+    par = HMOPOMDPParallelEnv(cfg_of(f"scenario.num_uavs={m}", "scenario.t_max_s=0.5"))
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # any API warning (missing keys, dead agents) fails
         parallel_api_test(par, num_cycles=25)
@@ -40,7 +47,7 @@ def test_parallel_api_test(m):
 
 
 def test_parallel_vector_rewards_and_agent_replacement():
-    par = HMOPOMDPParallelEnv(compose(["scenario.num_uavs=3", "scenario.t_max_s=0.1"]))
+    par = HMOPOMDPParallelEnv(cfg_of("scenario.num_uavs=3", "scenario.t_max_s=0.1"))
     obs, infos = par.reset(seed=3)
     assert par.agents == ["uav_0", "uav_1", "uav_2"]
     assert par.reward_space("uav_0").shape == (3,)
@@ -52,6 +59,18 @@ def test_parallel_vector_rewards_and_agent_replacement():
     assert par.agents == ["uav_0.1", "uav_1.1", "uav_2.1"]
     assert infos["uav_1"]["episode"]["survival_steps"] == 2
     assert par.slot_of("uav_2.1") == 2
+
+
+def test_scalarized_parallel_env_uses_per_agent_alpha():
+    from hetnet_uav.env.wrappers import ScalarizedParallelEnv
+
+    par = ScalarizedParallelEnv(HMOPOMDPParallelEnv(cfg_of("scenario.num_uavs=2")))
+    par.reset(seed=0)
+    par.set_weights("uav_1", [0.0, 1.0, 0.0])
+    _, rew, _, _, infos = par.step({"uav_0": 0, "uav_1": 0})
+    assert rew["uav_1"] == pytest.approx(float(infos["uav_1"]["reward_vector"][1]))
+    alpha0 = np.array([1.0, 0.1, 0.2]) / 1.3
+    assert rew["uav_0"] == pytest.approx(float(alpha0 @ infos["uav_0"]["reward_vector"]), rel=1e-6)
 
 
 # ----------------------------------------------------------------------------- SB3 VecEnv

@@ -10,8 +10,6 @@ truncated) after ``max_cycles`` steps if set. Rewards are ``(3,)`` float32 vecto
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 from pettingzoo.utils.env import ParallelEnv
 
@@ -46,16 +44,14 @@ class HMOPOMDPParallelEnv(ParallelEnv):
         self._slot = {n: i for i, n in enumerate(self._names)}
         self._cycles = 0
 
-    # spaces: one shared object per kind (PettingZoo checks identity)
-    @functools.lru_cache(maxsize=None)
+    # spaces: one shared object per kind for every agent (PettingZoo checks identity); no
+    # lru_cache, since agent names keep coming as flights are replaced
     def observation_space(self, agent):
         return self.env.observation_space
 
-    @functools.lru_cache(maxsize=None)
     def action_space(self, agent):
         return self.env.action_space
 
-    @functools.lru_cache(maxsize=None)
     def reward_space(self, agent):
         return self.env.reward_space
 
