@@ -363,3 +363,36 @@ def test_numba_kernels_match_numpy_reference(extra):
     for f in ("uav_steps", "uav_handovers", "uav_refused", "node_handovers_in", "node_handovers_out",
               "node_refused", "node_overload_steps", "node_overload_uav_steps"):
         assert np.array_equal(getattr(ca, f), getattr(cb, f)), f
+
+
+@pytest.mark.parametrize("use_numba", [True, False])
+def test_los_state_decorrelates_when_moving_even_with_in_place_positions(use_numba):
+    # elevation ~ 24-27 deg seen from the TBS at (500, 500, 25) -> P_LoS ~ 0.5-0.6 (urban a, b);
+    # d_corr = 0.01 m -> every 1 m move redraws the LoS state
+    net = make_net(1, 1, ["radio.channel.fading=false", "radio.channel.los_decorrelation_m=0.01",
+                          f"radio.use_numba={use_numba}"], seed=2)
+    pos = np.array([[100.0, 200.0, 250.0]])
+    net.reset(pos)
+    rsrp = []
+    for _ in range(60):
+        pos[0, 0] += 1.0  # the caller updates its array in place, as a simulator would
+        rsrp.append(net.step(pos, np.array([-1])).rsrp_dbm[0, 0])
+    jumps = np.abs(np.diff(rsrp)) > 10.0  # LoS <-> NLoS: (3.5 - 2) * 10 log10(~550 m) ~ 41 dB
+    assert jumps.sum() >= 10  # expected ~ 59 * 2 p (1 - p) ~ 28
+    hover = make_net(1, 1, ["radio.channel.fading=false", "radio.channel.los_decorrelation_m=0.01"], seed=2)
+    pos = np.array([[100.0, 200.0, 250.0]])
+    hover.reset(pos)
+    still = [hover.step(pos, np.array([-1])).rsrp_dbm[0, 0] for _ in range(30)]
+    assert np.ptp(still) == 0.0  # a hovering UAV keeps its LoS state
+
+
+def test_bench_records_format():
+    from hetnet_uav.radio.bench import run
+
+    records = run(num_uavs=(3,), steps=20, backends=("numba", "numpy"))
+    assert {r["backend"] for r in records} == {"numba", "numpy"}
+    for r in records:
+        assert set(r) == {"bench", "backend", "num_uavs", "value", "unit"}
+        assert r["num_uavs"] == 3 and r["value"] > 0
+    with pytest.raises(ValueError, match="backend"):
+        run(num_uavs=(3,), steps=5, backends=("gpu",))

@@ -211,7 +211,7 @@ class ITNTN:
             if self._fading_on:
                 self._fading.advance(RicianFading.to_complex(normals))
             rsrp, rx_mw = self._received(base_db, dist_db)
-        self._prev_pos_m = pos
+        self._prev_pos_m = pos.copy()  # never alias the caller's (possibly in-place updated) array
 
         old = self.serving
         target, handover, refused = self._associate(req, rx_mw)
