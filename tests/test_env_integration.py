@@ -104,6 +104,20 @@ def test_vecenv_shapes_terminal_observation_and_single_slot_reset():
     assert infos[2]["reward_vector"][2] == -100.0  # rho_crash on the ground crash
 
 
+def test_vecenv_env_method_is_slot_aware():
+    env = env_of("scenario.num_uavs=3")
+    vec = SwarmVecEnv(env)
+    vec.reset()
+    vec.env_method("set_weights", [0.0, 0.0, 1.0], indices=[1])
+    assert env.weights[1].tolist() == [0.0, 0.0, 1.0]
+    np.testing.assert_allclose(env.weights[[0, 2]], np.tile(np.array([1.0, 0.1, 0.2]) / 1.3, (2, 1)))
+    assert vec.get_attr("num_nodes", indices=[0, 2]) == [env.num_nodes] * 2
+    with pytest.raises(ValueError, match="indices=None"):
+        vec.env_method("reset", indices=[0])
+    with pytest.raises(ValueError, match="per-slot"):
+        vec.set_attr("foo", 1, indices=[0])
+
+
 def test_vecmonitor_episode_stats_and_truncation_flag():
     from stable_baselines3.common.vec_env import VecMonitor
 

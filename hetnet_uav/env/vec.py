@@ -75,12 +75,33 @@ class SwarmVecEnv(VecEnv):
         return [value for _ in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Attributes belong to the one shared env: only all slots at once can be set."""
+        if indices is not None and sorted(set(self._indices(indices))) != list(range(self.num_envs)):
+            raise ValueError(f"set_attr({attr_name!r}): the {self.num_envs} slots share one env; "
+                             "per-slot attributes cannot be set (use indices=None)")
         setattr(self.env, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
-        """Calls the method once on the shared env and returns its result for every selected slot."""
-        result = getattr(self.env, method_name)(*method_args, **method_kwargs)
-        return [result for _ in self._indices(indices)]
+        """Calls the method once on the shared env; returns its result for every selected slot.
+
+        With ``indices`` given, a method that takes an ``idx`` argument (e.g. ``set_weights``)
+        receives the selected slots as ``idx``; any other method refuses per-slot calls.
+        """
+        import inspect
+
+        fn = getattr(self.env, method_name)
+        sel = self._indices(indices)
+        if indices is not None and sorted(set(sel)) != list(range(self.num_envs)):
+            try:
+                takes_idx = "idx" in inspect.signature(fn).parameters
+            except (TypeError, ValueError):
+                takes_idx = False
+            if not takes_idx:
+                raise ValueError(f"env_method({method_name!r}): the slots share one env and the method has "
+                                 "no idx argument; call it with indices=None")
+            method_kwargs = {**method_kwargs, "idx": np.asarray(sel, dtype=np.int64)}
+        result = fn(*method_args, **method_kwargs)
+        return [result for _ in sel]
 
     def env_is_wrapped(self, wrapper_class, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._indices(indices)]
