@@ -61,6 +61,7 @@ class FakeChatServer:
         self.responder = responder or rule_responder
         self.latency_s = float(latency_s)
         self.requests: list[dict] = []
+        self.authorization: list[str] = []  # Authorization header of each request
         self.in_flight = 0
         self.max_in_flight = 0
         self._lock = threading.Lock()
@@ -101,6 +102,9 @@ class FakeChatServer:
             def do_POST(self):
                 length = int(self.headers.get("Content-Length", 0))
                 raw = self.rfile.read(length)
+                if len(raw) < length:  # the client went away mid-request (cancelled call)
+                    self.close_connection = True
+                    return
                 if not self.path.rstrip("/").endswith("/chat/completions"):
                     self._send(404, b'{"error": "not found"}', {})
                     return
@@ -112,6 +116,7 @@ class FakeChatServer:
                 with outer._lock:
                     index = len(outer.requests)
                     outer.requests.append(req)
+                    outer.authorization.append(self.headers.get("Authorization", ""))
                     outer.in_flight += 1
                     outer.max_in_flight = max(outer.max_in_flight, outer.in_flight)
                 try:
@@ -140,6 +145,12 @@ class FakeChatServer:
             daemon_threads = True
             request_queue_size = 256
             allow_reuse_address = True
+
+            def handle_error(self, request, client_address):  # a client that hung up is no error
+                import sys
+
+                if not isinstance(sys.exc_info()[1], (BrokenPipeError, ConnectionResetError)):
+                    super().handle_error(request, client_address)
 
         self._server = Server(("127.0.0.1", 0), Handler)
         self._thread = threading.Thread(target=self._server.serve_forever, name="fake-chat-server", daemon=True)

@@ -25,9 +25,17 @@ def make_backend(backend_cfg, tier: str, cognition_cfg=None) -> LLMBackend:
     if kind == "openai":
         return OpenAIBackend.from_config(backend_cfg)
     if kind == "replay":
-        if not backend_cfg.get("transcript"):
-            raise ValueError(f"llm.{tier}.transcript must name a recorded llm_transcript.jsonl for backend=replay")
-        return ReplayBackend(backend_cfg.transcript, tier, backend_cfg.get("on_missing", "error"))
+        from hetnet_uav.config import ConfigError
+
+        path = backend_cfg.get("transcript")
+        if not path:
+            raise ConfigError(f"llm.{tier}.transcript", path, "the path of a recorded llm_transcript.jsonl "
+                              "(backend=replay), e.g. llm.edge.transcript=outputs/<run>/llm_transcript.jsonl")
+        from pathlib import Path
+
+        if not Path(path).is_file():
+            raise ConfigError(f"llm.{tier}.transcript", str(path), "an existing llm_transcript.jsonl file")
+        return ReplayBackend(path, tier, backend_cfg.get("on_missing", "error"))
     raise ValueError(f"llm.{tier}.backend={kind!r} is not allowed; allowed: 'rule', 'openai', 'replay'")
 
 

@@ -70,11 +70,14 @@ class ReplayBackend(LLMBackend):
                     f"replay: {self.tier} prompt (sha256 {h[:12]}…, caller {request.caller}, t={request.sim_time_s:.2f} s) "
                     f"is not in {self.path}; set llm.{self.tier}.on_missing=fallback to keep the last valid answer")
             return Completion(None, "replay_missing", 0.0)
-        delay = None
-        if rec.get("resolved_step") is not None and rec.get("request_step") is not None:
-            delay = int(rec["resolved_step"]) - int(rec["request_step"])
-        text, error = rec.get("answer"), rec.get("error")
-        if rec.get("outcome") in ("late_dropped", "timeout"):  # the answer never took effect
-            text, error = None, rec["outcome"]
+        delay = None  # steps from request to effect, as recorded (None: the configured latency)
+        text, error, outcome = rec.get("answer"), rec.get("error"), rec.get("outcome")
+        if rec.get("request_step") is not None:
+            if rec.get("applied_step") is not None:
+                delay = int(rec["applied_step"]) - int(rec["request_step"])
+            elif outcome in ("late_dropped", "timeout") and rec.get("resolved_step") is not None:
+                delay = int(rec["resolved_step"]) - int(rec["request_step"])
+        if outcome in ("late_dropped", "timeout"):  # the answer never took effect
+            text, error = None, outcome
         return Completion(text, error, 0.0, recorded_latency_s=rec.get("wall_latency_s"),
                           recorded_delay_steps=delay)
