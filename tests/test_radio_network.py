@@ -10,17 +10,26 @@ import math
 
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 
-from hetnet_uav.config import compose
+from hetnet_uav.config import compose, validate_config
 from hetnet_uav.radio import ITNTN, tbs_positions_m
 
 C = 299_792_458.0
 DETERMINISTIC = ["radio.channel.fading=false", "radio.channel.los_model=always_los"]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=1)
+def _base_cfg():
+    return compose()
+
+
 def _cfg(overrides):
-    return compose(list(overrides))
+    """The composed default tree with dotlist overrides merged in (one Hydra compose per run;
+    the config layer's own tests cover composition and validation)."""
+    cfg = OmegaConf.merge(_base_cfg(), OmegaConf.from_dotlist(list(overrides)))
+    validate_config(cfg)
+    return cfg
 
 
 def make_net(num_uavs, num_tbs, overrides=(), seed=0):
