@@ -22,9 +22,6 @@ ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 #: ``tau_z = km * (-w0^2 + w1^2 - w2^2 + w3^2)``).
 YAW_TORQUE_SIGN = np.array([-1.0, 1.0, -1.0, 1.0])
 
-#: Ground-effect thrust fraction below which the model is not evaluated (speed; exact to 1e-6).
-GND_EFF_NEGLIGIBLE = 1.0e-6
-
 
 def resolve_urdf(urdf: str) -> Path:
     """A URDF file name under ``hetnet_uav/assets`` or a path to one."""
@@ -126,12 +123,6 @@ class Airframe:
         rotor's own thrust, ``(R / 4 h_clip)^2 * coeff = 4/15``.
         """
         return 0.25 * self.prop_radius_m * math.sqrt(15.0 * self.gnd_eff_coeff / 4.0)
-
-    @property
-    def gnd_eff_h_max_m(self) -> float:
-        """Prop height above which the ground effect is below 1e-6 of the rotor thrust and
-        is skipped (m): ``coeff (R / 4 h)^2 = 1e-6``; plus one arm length for tilt."""
-        return 0.25 * self.prop_radius_m * math.sqrt(self.gnd_eff_coeff / GND_EFF_NEGLIGIBLE) + self.arm_m
 
     def rpm_to_a_mot(self, rpm: np.ndarray) -> np.ndarray:
         """Normalized rotor command: ``a = (rpm - hover) / (max - hover)``, clipped to [-1, 1].

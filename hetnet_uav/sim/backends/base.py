@@ -10,8 +10,7 @@ Force model (per UAV, rotor i, rpm ``w_i``; gym-pybullet-drones conventions):
 
 - thrust ``f_i = kf w_i^2`` along body z, plus ground effect
   ``kf w_i^2 * gnd_eff_coeff * (R_prop / (4 h_i))^2`` with the prop height ``h_i``
-  clipped below at ``Airframe.gnd_eff_h_clip_m``, applied only while upright (body z up)
-  and below ``Airframe.gnd_eff_h_max_m`` (~32 m; above it the term is < 1e-6 of the thrust);
+  clipped below at ``Airframe.gnd_eff_h_clip_m``, applied only while upright (body z up);
 - torques ``tau_x = (f0 + f1 - f2 - f3) arm/sqrt2``, ``tau_y = (-f0 + f1 + f2 - f3) arm/sqrt2``,
   ``tau_z = km (-w0^2 + w1^2 - w2^2 + w3^2)``;
 - rotor drag ``d = -R (c * (R^T v)) * sum_i(2 pi w_i / 60)``, ``c = (c_xy, c_xy, c_z)``
@@ -89,8 +88,8 @@ def ground_effect_thrusts_n(pos_m: np.ndarray, quat_xyzw: np.ndarray, rpm: np.nd
     prop_h = pos_m[:, 2:3] + np.einsum("kj,ij->ki", rot[:, 2, :], af.rotor_positions_m)
     prop_h = np.maximum(prop_h, af.gnd_eff_h_clip_m)
     extra = af.kf * rpm**2 * af.gnd_eff_coeff * (af.prop_radius_m / (4.0 * prop_h)) ** 2
-    on = (rot[:, 2, 2] > 0.0) & (pos_m[:, 2] < af.gnd_eff_h_max_m)  # upright and low enough to matter
-    return extra * on[:, None]
+    upright = rot[:, 2, 2] > 0.0
+    return extra * upright[:, None]
 
 
 def divergence_mask(pos_m: np.ndarray, vel_mps: np.ndarray, rates_rps: np.ndarray,

@@ -49,7 +49,7 @@ def _params(af: Airframe, cfg: Any) -> np.ndarray:
         af.ixx, af.iyy, af.izz, af.drag_coeff_xy, af.drag_coeff_z,
         1.0 if cfg.drag else 0.0, 1.0 if cfg.ground_effect else 0.0,
         af.gnd_eff_coeff, af.prop_radius_m, af.gnd_eff_h_clip_m,
-        DIVERGED_SPEED_MPS, DIVERGED_RATE_RPS, DIVERGED_POS_M, af.gnd_eff_h_max_m,
+        DIVERGED_SPEED_MPS, DIVERGED_RATE_RPS, DIVERGED_POS_M,
     ])
 
 
@@ -58,10 +58,7 @@ def _dyn_kernel(pos, quat, vel, rates, rpm, n_sub, h, p, diverged):  # pragma: n
     mass, g, kf, km, l = p[0], p[1], p[2], p[3], p[4]
     ixx, iyy, izz, cdxy, cdz = p[5], p[6], p[7], p[8], p[9]
     drag_on, ge_on, ge_c, prop_r, h_clip = p[10], p[11], p[12], p[13], p[14]
-    v_max, w_max, x_max, ge_h_max = p[15], p[16], p[17], p[18]
-    # rotor hub coordinates in the body frame (X configuration, rotors 0..3)
-    rx = (l, -l, -l, l)
-    ry = (l, l, -l, -l)
+    v_max, w_max, x_max = p[15], p[16], p[17]
     for m in range(pos.shape[0]):
         px, py, pz = pos[m, 0], pos[m, 1], pos[m, 2]
         qx, qy, qz, qw = quat[m, 0], quat[m, 1], quat[m, 2], quat[m, 3]
@@ -85,20 +82,18 @@ def _dyn_kernel(pos, quat, vel, rates, rpm, n_sub, h, p, diverged):  # pragma: n
             r21 = 2 * (qy * qz + qx * qw)
             r22 = 1 - 2 * (qx * qx + qy * qy)
             g0, g1, g2, g3 = 0.0, 0.0, 0.0, 0.0
-            if ge_on > 0.0 and r22 > 0.0 and pz < ge_h_max:
-                for i in range(4):
-                    hp = pz + r20 * rx[i] + r21 * ry[i]
-                    if hp < h_clip:
-                        hp = h_clip
-                    k = ge_c * (prop_r / (4.0 * hp)) ** 2
-                    if i == 0:
-                        g0 = f0 * k
-                    elif i == 1:
-                        g1 = f1 * k
-                    elif i == 2:
-                        g2 = f2 * k
-                    else:
-                        g3 = f3 * k
+            if ge_on > 0.0 and r22 > 0.0:
+                # prop heights: hub (+-l, +-l, 0) in the body frame -> world z
+                ua, ub = r20 * l, r21 * l
+                h0 = max(pz + ua + ub, h_clip)
+                h1 = max(pz - ua + ub, h_clip)
+                h2 = max(pz - ua - ub, h_clip)
+                h3 = max(pz + ua - ub, h_clip)
+                c = ge_c * (0.25 * prop_r) ** 2
+                g0 = f0 * c / (h0 * h0)
+                g1 = f1 * c / (h1 * h1)
+                g2 = f2 * c / (h2 * h2)
+                g3 = f3 * c / (h3 * h3)
             t0, t1, t2, t3 = f0 + g0, f1 + g1, f2 + g2, f3 + g3
             thrust = t0 + t1 + t2 + t3
             tx = (t0 + t1 - t2 - t3) * l
