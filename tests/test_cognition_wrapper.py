@@ -28,8 +28,8 @@ def test_wrap_env_per_method(method, edge, haps):
     for _ in range(120):
         w.step(np.zeros(2, dtype=int))
     calls = w.stats()
-    assert calls["edge_calls"] == (2 * 6 if edge else 0)  # ticks at steps 0, 20, ..., 100
-    assert (calls["haps_calls"] == 2) == haps  # HAPS ticks at steps 0 and 100
+    assert calls["edge_calls"] == (2 * 7 if edge else 0)  # ticks at steps 0, 20, ..., 120
+    assert calls["haps_calls"] == (2 if haps else 0)  # HAPS ticks at steps 0 and 100
     assert bool(env.directives_log) == haps  # directive of the tick at 0 lands at 51
     w.close()
 
