@@ -77,8 +77,11 @@ def _inputs(n_nodes=3):
     )
 
 
-def test_observation_features_hand_computed(cfg):
-    oc = cfg.env.observation  # K = 4, range 50 m, v_scale 20, rate 50, sinr 30, rsrp -90/30
+@pytest.mark.parametrize("use_numba", [True, False])
+def test_observation_features_hand_computed(cfg, use_numba):
+    from omegaconf import OmegaConf
+
+    oc = OmegaConf.merge(cfg.env.observation, {"use_numba": use_numba})  # K 4, range 50 m, v 20, rate 50, ...
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3)
     x = _inputs()
     o = b.build(x)
@@ -111,10 +114,12 @@ def test_observation_features_hand_computed(cfg):
     assert o[1, col["dir_offload"]] == 1.0 and o[2, col["dir_recall"]] == 1.0 and o[0, col["dir_idle"]] == 1.0
 
 
-def test_observation_groups_switch_and_clip(cfg):
+@pytest.mark.parametrize("use_numba", [True, False])
+def test_observation_groups_switch_and_clip(cfg, use_numba):
     from omegaconf import OmegaConf
 
-    oc = OmegaConf.merge(cfg.env.observation, {"neighbours": False, "node_measurements": False, "clip": 1.0})
+    oc = OmegaConf.merge(cfg.env.observation, {"neighbours": False, "node_measurements": False, "clip": 1.0,
+                                               "use_numba": use_numba})
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3)
     assert b.obs_dim == 6 + 4 + 4 + 3 + 3 + 3
     assert "nb0_x" not in b.feature_names()
@@ -127,6 +132,28 @@ def test_observation_groups_switch_and_clip(cfg):
                                                    "haps_directive")})
     with pytest.raises(ValueError, match="every feature group"):
         ObservationBuilder(off, [1000.0, 1000.0, 300.0], 3)
+
+
+@pytest.mark.parametrize("m,k,attitude", [(1, 4, False), (3, 4, True), (30, 4, False), (40, 6, True)])
+def test_compiled_observation_equals_numpy(cfg, m, k, attitude):
+    from omegaconf import OmegaConf
+
+    oc = OmegaConf.merge(cfg.env.observation, {"num_neighbours": k, "attitude": attitude})
+    b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 5)
+    rng = np.random.default_rng(m)
+    q = rng.normal(size=(m, 4))
+    x = ObservationInputs(
+        pos_m=rng.uniform(0, [1000, 1000, 300], (m, 3)) * 0.1, vel_mps=rng.normal(0, 8, (m, 3)),
+        target_m=rng.uniform(0, [1000, 1000, 300], (m, 3)), serving=rng.integers(0, 5, m),
+        wr_mbps=rng.normal(10, 20, m), sinr_db=rng.normal(0, 15, (m, 5)), rsrp_dbm=rng.normal(-80, 20, (m, 5)),
+        load=rng.integers(0, 9, 5), quota=np.full(5, 5), alpha=project_to_simplex(rng.uniform(0, 1, (m, 3))),
+        directive=rng.integers(0, 3, m), quat_xyzw=q / np.linalg.norm(q, axis=1, keepdims=True),
+        rates_rps=rng.normal(0, 5, (m, 3)),
+    )
+    x.sinr_db[0, 1] = -np.inf  # an unreachable node
+    fast, ref = b.build(x), b.build_numpy(x)
+    assert b._kernel is not None
+    np.testing.assert_allclose(fast, ref, rtol=1e-6, atol=1e-6)
 
 
 # ----------------------------------------------------------------------------- rewards

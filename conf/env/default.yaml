@@ -9,6 +9,7 @@ observation:
   rsrp_scale_db: 30.0
   rates_scale_rps: 10.0
   clip: 5.0
+  use_numba: true           # compiled observation kernel (numpy path: false)
 reward:
   energy_penalty: 0.1        # lambda, energy penalty coefficient
   distance_scale_m: 100.0    # d_scale; 1.0 is the paper-literal exp(-||x - x_target||)

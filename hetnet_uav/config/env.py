@@ -34,6 +34,7 @@ class ObservationConfig:
     rsrp_scale_db: float = bounded(30.0, gt=0.0)
     rates_scale_rps: float = bounded(10.0, gt=0.0)
     clip: float = bounded(5.0, gt=0.0)
+    use_numba: bool = True  # compiled observation kernel (same numbers as the numpy path)
 
 
 @dataclass

@@ -2,8 +2,9 @@
 
 ``run()`` returns records ``{"bench", "backend", "num_uavs", "value", "unit"}``:
 
-- ``env_step``: UAV-steps per second of :meth:`SwarmEnv.step` under uniformly random
-  hybrid actions (handovers, crashes and respawns included), after a warm-up (JIT);
+- ``env_step``: UAV-steps per (wall-clock) second of :meth:`SwarmEnv.step` under uniformly
+  random hybrid actions (handovers, crashes and respawns included), after a warm-up (JIT);
+- ``env_step_cpu``: the same per CPU second of this process (robust to other load);
 - ``env_step_sim_us`` / ``env_step_radio_us`` / ``env_step_env_us``: where the time of one
   vector step goes (swarm step + respawn, radio step + reset_uavs, the rest: override,
   observations, rewards, metrics), in microseconds per vector step.
@@ -66,16 +67,17 @@ def run(num_uavs=(5, 10, 20, 30), quick: bool = False, num_tbs: int = 4, backend
         sim = _Timed(env.swarm, ("step", "respawn"))
         net = _Timed(env.network, ("step", "reset_uavs", "set_override"))
         env.swarm, env.network = sim, net
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for a in actions[50:]:
             env.step(a)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         env.swarm, env.network = sim._obj, net._obj
         per_step_us = 1e6 * wall / n_steps
         sim_us, radio_us = 1e6 * sim.seconds / n_steps, 1e6 * net.seconds / n_steps
         base = {"backend": backend, "num_uavs": int(m)}
         records += [
             {"bench": "env_step", **base, "value": n_steps * int(m) / wall, "unit": "UAV-steps/s"},
+            {"bench": "env_step_cpu", **base, "value": n_steps * int(m) / max(cpu, 1e-9), "unit": "UAV-steps/CPU-s"},
             {"bench": "env_step_sim_us", **base, "value": sim_us, "unit": "us/vector-step"},
             {"bench": "env_step_radio_us", **base, "value": radio_us, "unit": "us/vector-step"},
             {"bench": "env_step_env_us", **base, "value": per_step_us - sim_us - radio_us, "unit": "us/vector-step"},

@@ -85,7 +85,6 @@ class SwarmEnv:
         self.step_count = 0
         self._link = None
         self._override_on = False
-        self._neigh = None
         self._zone = np.zeros(self.num_uavs, dtype=np.int64)
         self._last_sim = None
 
@@ -148,8 +147,6 @@ class SwarmEnv:
     def _observe(self, radio_pos=None) -> np.ndarray:
         sw, ln = self.swarm, self._link
         pos = np.asarray(sw.pos_m)
-        self._neigh = nearest_neighbours(pos, self.obs_builder.k, self.obs_builder.range_m) \
-            if self.obs_builder.k > 0 and "neighbours" in self.obs_builder.slices else None
         self._zone = self.zones.zone_of(self._radio_pos() if radio_pos is None else radio_pos)
         x = ObservationInputs(
             pos_m=pos, vel_mps=np.asarray(sw.vel_mps), target_m=np.asarray(sw.target_m),
@@ -158,7 +155,7 @@ class SwarmEnv:
             directive=self.haps.directives[self._zone], quat_xyzw=np.asarray(sw.quat_xyzw),
             rates_rps=np.asarray(sw.rates_rps),
         )
-        return self.obs_builder.build(x, self._neigh)
+        return self.obs_builder.build(x)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Advance every UAV one control step ``dt_s``.

@@ -107,6 +107,7 @@ class ObservationBuilder:
         self.sinr_scale = float(obs_cfg.sinr_scale_db)
         self.rsrp_offset = float(obs_cfg.rsrp_offset_dbm)
         self.rsrp_scale = float(obs_cfg.rsrp_scale_db)
+        self.use_numba = bool(obs_cfg.get("use_numba", True))
         n = self.num_nodes
         widths = {
             "own_state": 6, "attitude": 7, "target": 4, "neighbours": 7 * self.k, "link": n + 1,
@@ -121,6 +122,13 @@ class ObservationBuilder:
         if start == 0:
             raise ValueError("env.observation: every feature group is switched off; enable at least one")
         self.obs_dim = start
+        from .kernels import build_obs_kernel
+
+        self._kernel = build_obs_kernel if self.use_numba else None
+        self._starts = np.array([self.slices[g].start if g in self.slices else -1 for g in GROUP_ORDER],
+                                dtype=np.int64)
+        self._params = np.array([*self.size_m, self.diag_m, self.v_scale, self.rates_scale, self.range_m,
+                                 self.rate_scale, self.sinr_scale, self.rsrp_offset, self.rsrp_scale, self.clip])
 
     @property
     def low(self) -> np.ndarray:
@@ -131,10 +139,35 @@ class ObservationBuilder:
         return np.full(self.obs_dim, self.clip, dtype=np.float32)
 
     def build(self, x: ObservationInputs, neighbours=None) -> np.ndarray:
-        """Return o_t (M, obs_dim) float32.
+        """Return o_t (M, obs_dim) float32 (compiled kernel if ``use_numba``, else numpy).
 
-        :param neighbours: optional precomputed ``nearest_neighbours(...)`` result.
+        :param neighbours: optional precomputed ``nearest_neighbours(...)`` result (numpy path).
         """
+        if self._kernel is not None:
+            return self._build_compiled(x)
+        return self.build_numpy(x, neighbours)
+
+    def _build_compiled(self, x: ObservationInputs) -> np.ndarray:
+        m = x.pos_m.shape[0]
+        out = np.empty((m, self.obs_dim), dtype=np.float32)
+        k = self.k
+        f64 = np.float64
+        quat = x.quat_xyzw if x.quat_xyzw is not None else np.zeros((m, 4))
+        rates = x.rates_rps if x.rates_rps is not None else np.zeros((m, 3))
+        load_frac = np.asarray(x.load, dtype=f64) / np.asarray(x.quota, dtype=f64)
+        self._kernel(
+            np.ascontiguousarray(x.pos_m, dtype=f64), np.ascontiguousarray(x.vel_mps, dtype=f64),
+            np.ascontiguousarray(x.target_m, dtype=f64), np.ascontiguousarray(quat, dtype=f64),
+            np.ascontiguousarray(rates, dtype=f64), np.ascontiguousarray(x.serving, dtype=np.int64),
+            np.ascontiguousarray(x.wr_mbps, dtype=f64), np.ascontiguousarray(x.sinr_db, dtype=f64),
+            np.ascontiguousarray(x.rsrp_dbm, dtype=f64), load_frac, np.ascontiguousarray(x.alpha, dtype=f64),
+            np.ascontiguousarray(x.directive, dtype=np.int64), self._starts, k, self._params, out,
+            np.empty((m, k), dtype=np.int64), np.empty((m, k)),
+        )
+        return out
+
+    def build_numpy(self, x: ObservationInputs, neighbours=None) -> np.ndarray:
+        """The numpy form of :meth:`build` (reference for the compiled kernel)."""
         m = x.pos_m.shape[0]
         out = np.zeros((m, self.obs_dim), dtype=np.float32)
         s = self.slices

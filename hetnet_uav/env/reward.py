@@ -82,5 +82,5 @@ class RewardModel:
 
     def haps_reward(self, rate_bps: np.ndarray, load: np.ndarray, quota: np.ndarray) -> float:
         """R_T^HAPS = η1 Σ_m R_m [Mbps] - η2 Σ_c max(0, n_c - Q_c)."""
-        overload = np.maximum(0, np.asarray(load) - np.asarray(quota))
-        return float(self.eta[0] * np.sum(rate_bps) / 1e6 - self.eta[1] * np.sum(overload))
+        overload = np.maximum(np.asarray(load) - quota, 0).sum()
+        return float(self.eta[0] * np.asarray(rate_bps).sum() * 1e-6 - self.eta[1] * overload)

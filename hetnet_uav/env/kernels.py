@@ -1,0 +1,112 @@
+"""Compiled (numba) observation builder: one pass over the UAVs, same numbers as the numpy path.
+
+``build_obs_kernel`` fills the whole ``(M, obs_dim)`` float32 observation including the
+K-nearest-neighbour search (insertion into a K-long sorted list per UAV, ties to the lower
+index, like the stable argsort of :func:`~hetnet_uav.env.observation.nearest_neighbours`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:
+    from numba import njit
+except ImportError:  # pragma: no cover
+    njit = None
+
+# index of each group's start column in the ``starts`` vector (-1 = group off)
+OWN, ATT, TGT, NB, LINK, MEAS, LOADS, WEIGHTS, DIRECTIVE = range(9)
+
+
+def _build_obs(pos, vel, target, quat, rates, serving, wr, sinr, rsrp, load_frac, alpha, directive,
+               starts, k, p, out, nb_idx, nb_dist):  # pragma: no cover - compiled
+    """p = [size_x, size_y, size_z, diag, v_scale, rates_scale, range, rate_scale, sinr_scale,
+    rsrp_offset, rsrp_scale, clip]. Writes ``out`` (zeroed here), ``nb_idx (M, K)``, ``nb_dist (M, K)``."""
+    m = pos.shape[0]
+    n = sinr.shape[1]
+    clip = p[11]
+    for i in range(m):
+        for c in range(out.shape[1]):
+            out[i, c] = 0.0
+        a = starts[OWN]
+        if a >= 0:
+            for d in range(3):
+                out[i, a + d] = pos[i, d] * (2.0 / p[d]) - 1.0
+                out[i, a + 3 + d] = vel[i, d] * (1.0 / p[4])
+        a = starts[ATT]
+        if a >= 0:
+            for d in range(4):
+                out[i, a + d] = quat[i, d]
+            for d in range(3):
+                out[i, a + 4 + d] = rates[i, d] * (1.0 / p[5])
+        a = starts[TGT]
+        if a >= 0:
+            s2 = 0.0
+            for d in range(3):
+                r = target[i, d] - pos[i, d]
+                s2 += r * r
+                out[i, a + d] = r / p[d]
+            out[i, a + 3] = math.sqrt(s2) * (1.0 / p[3])
+        # K nearest (all UAVs, nearest first), then masked by the sensing range
+        for q in range(k):
+            nb_idx[i, q] = -1
+            nb_dist[i, q] = np.inf
+        for j in range(m):
+            if j == i:
+                continue
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            dz = pos[j, 2] - pos[i, 2]
+            dd = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if k > 0 and dd < nb_dist[i, k - 1]:
+                q = k - 1
+                while q > 0 and dd < nb_dist[i, q - 1]:
+                    nb_dist[i, q] = nb_dist[i, q - 1]
+                    nb_idx[i, q] = nb_idx[i, q - 1]
+                    q -= 1
+                nb_dist[i, q] = dd
+                nb_idx[i, q] = j
+        a = starts[NB]
+        if a >= 0:
+            for q in range(k):
+                j = nb_idx[i, q]
+                if j < 0 or nb_dist[i, q] > p[6]:
+                    continue
+                b = a + 7 * q
+                for d in range(3):
+                    out[i, b + d] = (pos[j, d] - pos[i, d]) * (1.0 / p[6])
+                    out[i, b + 3 + d] = (vel[j, d] - vel[i, d]) * (1.0 / p[4])
+                out[i, b + 6] = 1.0
+        a = starts[LINK]
+        if a >= 0:
+            out[i, a + serving[i]] = 1.0
+            out[i, a + n] = wr[i] * (1.0 / p[7])
+        a = starts[MEAS]
+        if a >= 0:
+            for c in range(n):
+                out[i, a + c] = sinr[i, c] * (1.0 / p[8])
+                out[i, a + n + c] = (rsrp[i, c] - p[9]) * (1.0 / p[10])
+        a = starts[LOADS]
+        if a >= 0:
+            for c in range(n):
+                out[i, a + c] = load_frac[c]
+        a = starts[WEIGHTS]
+        if a >= 0:
+            for d in range(3):
+                out[i, a + d] = alpha[i, d]
+        a = starts[DIRECTIVE]
+        if a >= 0:
+            out[i, a + directive[i]] = 1.0
+        for c in range(out.shape[1]):
+            v = out[i, c]
+            if v != v:  # NaN
+                out[i, c] = 0.0
+            elif v > clip:
+                out[i, c] = clip
+            elif v < -clip:
+                out[i, c] = -clip
+
+
+build_obs_kernel = njit(cache=True)(_build_obs) if njit is not None else None
