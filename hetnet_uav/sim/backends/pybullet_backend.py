@@ -11,7 +11,9 @@ massless fixed prop / centre-of-mass links are merged into the base
   links 0-3; at the hub position of a merged body pybullet adds the identical force and
   ``r_i x f_i`` torque), so roll/pitch torque comes from the lever arms;
 - the yaw reaction torque ``km (-w0^2 + w1^2 - w2^2 + w3^2)`` about body z;
-- rotor drag ``-c * (R^T v) * sum_i(2 pi w_i / 60)`` (body axes) at the centre of mass.
+- rotor drag ``-c * (R^T v) * sum_i(2 pi w_i / 60)`` (body axes) at the centre of mass
+  (applied as four equal shares at the hubs, which sum to the same force and, the hubs
+  being symmetric about the centre of mass, no torque).
 
 Ground effect and drag are recomputed from the pybullet state before every substep, as
 ``dyn`` does. Gravity is ``physics.gravity_mps2``. Differences to the pybullet defaults
@@ -139,6 +141,9 @@ class PyBulletBackend(PhysicsBackend):
         # constants of the substep loop
         self._rotor_pos = airframe.rotor_positions_m.tolist()  # (4,3) body frame, m
         self._rotor_xy_t = airframe.rotor_positions_m[:, :2].T.copy()  # (2,4) m
+        # drag acts at the centre of mass; with hubs symmetric about it (sum r_i = 0, the X
+        # layout) it can ride on the rotor forces as four equal shares, one call fewer per UAV
+        self._fold_drag = bool(np.abs(airframe.rotor_positions_m.sum(axis=0)).max() < 1e-12)
         self._max_rpm = airframe.max_rpm
         self._write_all()
 
@@ -211,7 +216,8 @@ class PyBulletBackend(PhysicsBackend):
         apply_force, apply_torque, link_frame = p.applyExternalForce, p.applyExternalTorque, p.LINK_FRAME
         r0, r1, r2, r3 = self._rotor_pos
         origin = [0.0, 0.0, 0.0]
-        rotor_force = np.zeros((self.num_uavs, 4, 3))
+        fold_drag = self._fold_drag
+        rotor_force = np.zeros((self.num_uavs, 4, 3))  # body frame, N
         rotor_force[:, :, 2] = thrust0
         drag_body = np.zeros((self.num_uavs, 3))
         for s in range(self.substeps):
@@ -220,18 +226,31 @@ class PyBulletBackend(PhysicsBackend):
                     pos, quat = self._read_pose()
                     vel, _ = self._read_velocity()
                 rot = rotmat(quat)
+                thrust = thrust0
                 if self.ground_effect:  # base.ground_effect_thrusts_n, per prop height
                     prop_h = np.maximum(pos[:, 2:3] + rot[:, 2, :2] @ rotor_xy, h_clip)
-                    rotor_force[:, :, 2] = thrust0 + ge_gain / (prop_h * prop_h) * (rot[:, 2, 2:3] > 0.0)
+                    thrust = thrust0 + ge_gain / (prop_h * prop_h) * (rot[:, 2, 2:3] > 0.0)
+                rotor_force[:, :, 2] = thrust
                 if self.drag:  # base.drag_force_world_n, expressed in the body frame
                     drag_body = drag_gain * np.einsum("kji,kj->ki", rot, vel)
-            for b, f, d, tz in zip(ids, rotor_force.tolist(), drag_body.tolist(), yaw):
-                apply_force(b, -1, f[0], r0, link_frame, cid)
-                apply_force(b, -1, f[1], r1, link_frame, cid)
-                apply_force(b, -1, f[2], r2, link_frame, cid)
-                apply_force(b, -1, f[3], r3, link_frame, cid)
-                apply_force(b, -1, d, origin, link_frame, cid)
-                apply_torque(b, -1, tz, link_frame, cid)
+                    if fold_drag:  # a quarter at each hub: same force, sum_i r_i x d/4 = 0
+                        rotor_force[:, :, :2] = 0.25 * drag_body[:, None, :2]
+                        rotor_force[:, :, 2] += 0.25 * drag_body[:, 2:3]
+            if fold_drag or not self.drag:
+                for b, f, tz in zip(ids, rotor_force.tolist(), yaw):
+                    apply_force(b, -1, f[0], r0, link_frame, cid)
+                    apply_force(b, -1, f[1], r1, link_frame, cid)
+                    apply_force(b, -1, f[2], r2, link_frame, cid)
+                    apply_force(b, -1, f[3], r3, link_frame, cid)
+                    apply_torque(b, -1, tz, link_frame, cid)
+            else:
+                for b, f, d, tz in zip(ids, rotor_force.tolist(), drag_body.tolist(), yaw):
+                    apply_force(b, -1, f[0], r0, link_frame, cid)
+                    apply_force(b, -1, f[1], r1, link_frame, cid)
+                    apply_force(b, -1, f[2], r2, link_frame, cid)
+                    apply_force(b, -1, f[3], r3, link_frame, cid)
+                    apply_force(b, -1, d, origin, link_frame, cid)
+                    apply_torque(b, -1, tz, link_frame, cid)
             p.stepSimulation(cid)
         self._read_all()
         self._reset_diverged(x0)
