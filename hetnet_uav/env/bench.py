@@ -64,16 +64,22 @@ def run(num_uavs=(5, 10, 20, 30), quick: bool = False, num_tbs: int = 4, backend
         actions = rng.integers(0, env.n_actions, (n_steps + 50, int(m)))
         for a in actions[:50]:  # warm-up: numba compilation, caches
             env.step(a)
-        sim = _Timed(env.swarm, ("step", "respawn"))
-        net = _Timed(env.network, ("step", "reset_uavs", "set_override"))
-        env.swarm, env.network = sim, net
         t0, c0 = time.perf_counter(), time.process_time()
         for a in actions[50:]:
             env.step(a)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        # second pass with timing proxies (their own overhead lands in the env share)
+        n_split = max(n_steps // 2, 1)
+        sim = _Timed(env.swarm, ("step", "respawn"))
+        net = _Timed(env.network, ("step", "reset_uavs", "set_override"))
+        env.swarm, env.network = sim, net
+        t1 = time.perf_counter()
+        for a in actions[50:50 + n_split]:
+            env.step(a)
+        wall_split = time.perf_counter() - t1
         env.swarm, env.network = sim._obj, net._obj
-        per_step_us = 1e6 * wall / n_steps
-        sim_us, radio_us = 1e6 * sim.seconds / n_steps, 1e6 * net.seconds / n_steps
+        per_step_us = 1e6 * wall_split / n_split
+        sim_us, radio_us = 1e6 * sim.seconds / n_split, 1e6 * net.seconds / n_split
         base = {"backend": backend, "num_uavs": int(m)}
         records += [
             {"bench": "env_step", **base, "value": n_steps * int(m) / wall, "unit": "UAV-steps/s"},
