@@ -405,3 +405,31 @@ def test_bench_records_format():
         assert r["num_uavs"] == 3 and r["value"] > 0
     with pytest.raises(ValueError, match="backend"):
         run(num_uavs=(3,), steps=5, backends=("gpu",))
+
+
+def test_grid_and_ring_edge_layouts():
+    # B = 3: two columns, rows of 2 and 1; each row centred in equal cells
+    grid3 = tbs_positions_m("grid", 3, [1000, 600, 300], 30.0)
+    assert np.allclose(grid3, [[250, 150, 30], [750, 150, 30], [500, 450, 30]])
+    assert np.allclose(tbs_positions_m("ring", 1, [1000, 1000, 300], 25.0), [[500, 500, 25]])
+
+
+def test_hard_admission_respawn_and_forced_respect_quota():
+    net = make_net(7, 1, DETERMINISTIC + ["radio.admission=hard"])
+    pos = np.column_stack([500 + 10 * np.arange(1, 8), np.full(7, 500.0), np.full(7, 200.0)])
+    net.reset(pos)
+    haps = net.haps_index
+    wanted = np.array([0, 0, 0, 0, 0, haps, haps])
+    for _ in range(3):  # slots freed by leavers open one step later, so a swap takes a few steps
+        state = net.step(pos, wanted)
+        assert np.all(state.load <= 5)
+    assert state.serving.tolist() == wanted.tolist()
+    net.set_override(forced=np.array([-1, -1, -1, -1, -1, 0, -1]))  # forced into the full TBS
+    state = net.step(pos, np.full(7, -1))
+    assert state.serving[5] == haps and state.refused[5] and not state.handover[5]
+    net.set_override(None, None)
+    # UAV 6 respawns right above the (full) TBS: it must not push the TBS over its quota
+    new = pos.copy()
+    new[6] = [500.0, 500.0, 60.0]
+    state = net.reset_uavs([6], new)
+    assert state.load[0] == 5 and state.serving[6] == haps
