@@ -67,16 +67,20 @@ def sim_speed(num_uavs: int, sim_seconds: float, server_latency_s: float = 0.6, 
         w = wrap_env(env, cfg, None)
         w.reset(seed=seed)
         steps = int(round(sim_seconds / env.dt_s))
+        warm = int(round(float(cfg.cognition.t_llm_s) / env.dt_s))  # first tick: connections, imports
         rng = np.random.default_rng(seed)
-        prims = rng.integers(0, env.num_primitives, size=(steps, num_uavs))
+        prims = rng.integers(0, env.num_primitives, size=(warm + steps, num_uavs))
+        for p in prims[:warm]:
+            w.step(env.join_action(p, env.serving))
+        wait0 = w.stats()["wait_wall_s"]
         t0 = time.perf_counter()
-        for p in prims:
+        for p in prims[warm:]:
             w.step(env.join_action(p, env.serving))
         wall = time.perf_counter() - t0
         st = w.stats()
         w.close()
     return {"sim_s_per_wall_s": steps * env.dt_s / wall, "wall_s": wall, "calls": st["edge_calls"],
-            "failures": st["edge_failures"], "wait_wall_s": st["wait_wall_s"],
+            "failures": st["edge_failures"], "wait_wall_s": st["wait_wall_s"] - wait0,
             "max_in_flight": server.max_in_flight}
 
 

@@ -30,6 +30,8 @@ _THINK = re.compile(r"^\s*<think>.*?</think>", re.DOTALL)
 _BRACKET = re.compile(r"\[([^\[\]]*)\]")
 _NUMERIC_LIST = re.compile(r"^[\s0-9eE+\-.,naNifINF]*$")
 _HAPS_LINE = re.compile(r"^Z(\d+):\s*(Offload|Recall|Idle)$")
+_NUM = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
+_PLAIN = re.compile(r"^\s*\[" + _NUM + "," + _NUM + "," + _NUM + r"\]\s*$")  # the well-formed answer
 
 
 def strip_reasoning(text: str) -> str:
@@ -53,6 +55,9 @@ def parse_weights(text: Optional[str]) -> ParsedWeights:
     """The answer's first ``[a, b, c]`` as weights on the simplex (see module doc)."""
     if not isinstance(text, str):
         return ParsedWeights(None, "no_answer")
+    plain = _PLAIN.match(text)  # fast path: exactly "[a, b, c]" with finite numbers
+    if plain is not None:
+        return _to_simplex([float(v) for v in plain.groups()])
     body = strip_reasoning(text)
     for match in _BRACKET.finditer(body):
         inner = match.group(1)
@@ -67,13 +72,20 @@ def parse_weights(text: Optional[str]) -> ParsedWeights:
             return ParsedWeights(None, f"wrong_arity_{len(values)}")
         if not all(math.isfinite(v) for v in values):
             return ParsedWeights(None, "not_finite")
-        clipped = any(v < 0.0 for v in values)
-        values = [v if v > 0.0 else 0.0 for v in values]
-        total = values[0] + values[1] + values[2]
-        if total <= 0.0:
-            return ParsedWeights(None, "all_zero")
-        return ParsedWeights(np.array([v / total for v in values]), "clipped" if clipped else "ok")
+        return _to_simplex(values)
     return ParsedWeights(None, "no_list")
+
+
+def _to_simplex(values: list) -> ParsedWeights:
+    """Clip negatives to 0 and renormalize onto the simplex (C5)."""
+    if not all(math.isfinite(v) for v in values):
+        return ParsedWeights(None, "not_finite")
+    clipped = values[0] < 0.0 or values[1] < 0.0 or values[2] < 0.0
+    values = [v if v > 0.0 else 0.0 for v in values]
+    total = values[0] + values[1] + values[2]
+    if total <= 0.0:
+        return ParsedWeights(None, "all_zero")
+    return ParsedWeights(np.array([v / total for v in values]), "clipped" if clipped else "ok")
 
 
 @dataclass(frozen=True)

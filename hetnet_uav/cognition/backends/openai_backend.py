@@ -46,6 +46,8 @@ class OpenAIBackend(LLMBackend):
         self.max_concurrency = int(max_concurrency)
         self.structured_output, self.system_prompt = bool(structured_output), system_prompt
         self.extra_body = dict(extra_body or {})
+        import openai  # noqa: F401 - import now, not on the first (timed) call
+
         self._client = None
         self._sem: Optional[asyncio.Semaphore] = None
 

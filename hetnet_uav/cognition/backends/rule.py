@@ -83,7 +83,9 @@ class RuleEdgeBackend(LLMBackend):
         self.blend, self.model = float(example_blend), model
 
     def answer(self, prompt: str) -> str:
-        state = next((ln for ln in prompt.split("\n") if ln.startswith("[Current State]")), prompt)
+        lines = prompt.split("\n")
+        state = next((ln for ln in lines if ln.startswith("[Current State]")), prompt)
+        examples = next((ln for ln in lines if ln.startswith("[Historical Example")), prompt)
         t, n, l = _TARGET.search(state), _NEIGHBOUR.search(state), _LINK.search(state)
         if t is None or n is None or l is None:
             return "I cannot read the current state."
@@ -93,8 +95,9 @@ class RuleEdgeBackend(LLMBackend):
         w = _TABLE_CACHE.get((neighbour, link, target))
         if w is None:
             w = _TABLE_CACHE.setdefault((neighbour, link, target), tuple(float(x) for x in table_weights(neighbour, link, target)))
-        same = [ex[2] for ex in _EXAMPLE.findall(prompt) if ex[0] == neighbour and ex[1] == link] \
-            if self.blend > 0.0 and "When Neighbor was" in prompt else []
+        key = f"When Neighbor was {neighbour} and Link was {link},"
+        same = [ex[2] for ex in _EXAMPLE.findall(examples) if ex[0] == neighbour and ex[1] == link] \
+            if self.blend > 0.0 and key in examples else []
         if same:
             vals = [[float(x) for x in ex.split(",")] for ex in same]
             mean = [sum(v[i] for v in vals) / len(vals) for i in range(3)]
