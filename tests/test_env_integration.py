@@ -46,6 +46,13 @@ def test_parallel_api_test(m):
     assert len(par.agents) == m or len(par.agents) == 0
 
 
+def test_parallel_seed_test():
+    from pettingzoo.test import parallel_seed_test
+
+    cfg = cfg_of("scenario.num_uavs=3", "scenario.t_max_s=0.5")
+    parallel_seed_test(lambda: HMOPOMDPParallelEnv(cfg, max_cycles=30), num_cycles=25)
+
+
 def test_parallel_vector_rewards_and_agent_replacement():
     par = HMOPOMDPParallelEnv(cfg_of("scenario.num_uavs=3", "scenario.t_max_s=0.1"))
     obs, infos = par.reset(seed=3)
