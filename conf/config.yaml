@@ -21,6 +21,7 @@ hydra:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.override_dirname}
   job:
+    name: uav-hier
     chdir: true
     config:
       override_dirname:

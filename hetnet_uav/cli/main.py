@@ -158,6 +158,8 @@ def _cmd_hydra(command: str, argv: List[str]) -> int:
     extra = _run_dir_overrides(command, argv)
     if extra is None:
         return EXIT_USER_ERROR
+    # Hydra changes into the run directory, so a relative run_dir must be made absolute first.
+    argv = [f"run_dir={Path(a.split('=', 1)[1]).expanduser().resolve()}" if a.startswith("run_dir=") else a for a in argv]
     # The saved run's own overrides come first so that eval sees the trained scenario.
     argv = _saved_overrides(argv) + [a for a in argv]
     return _run_hydra(command, argv, _task_eval if command == "eval" else _task_render, extra)
