@@ -69,7 +69,7 @@ def test_numba_and_numpy_controllers_agree():
     v_cmd = rng.normal(0, 8, (m, 3))
     out = []
     for nb in (True, False):
-        _, af, _, c = _rig(m, nb)
+        _, _, _, c = _rig(m, nb)
         q = state[1] / np.linalg.norm(state[1], axis=1, keepdims=True)
         r1 = c(state[0], q, state[2], v_cmd).copy()
         r2 = c(state[0], q, state[2], v_cmd * 0.5).copy()  # integral state carried over

@@ -59,7 +59,7 @@ def test_urdf_is_gym_pybullet_drones_format_and_matches_the_config():
 
 
 def test_hover_rpm_holds_altitude_for_10_s(use_numba):
-    b, af, _ = _backend(use_numba=use_numba)
+    b, _, _ = _backend(use_numba=use_numba)
     u = _urdf_numbers()
     hover = math.sqrt(u["mass"] * G / (4 * u["kf"]))  # m g = 4 kf rpm^2
     b.set_state([0], [[500.0, 500.0, 100.0]], [LEVEL], [[0, 0, 0]], [[0, 0, 0]])
@@ -86,7 +86,7 @@ def test_free_fall_with_rotors_off_is_z0_minus_g_t2_over_2(use_numba, drag):
 
 
 def test_rotor_torques_follow_the_x_configuration(use_numba):
-    b, af, _ = _backend(m=2, use_numba=use_numba, ground_effect=False, drag=False)
+    b, _, _ = _backend(m=2, use_numba=use_numba, ground_effect=False, drag=False)
     u = _urdf_numbers()
     h = math.sqrt(u["mass"] * G / (4 * u["kf"]))
     d = 0.01 * h
@@ -111,7 +111,7 @@ def test_rotor_torques_follow_the_x_configuration(use_numba):
 
 
 def test_rotor_drag_decays_speed_exponentially(use_numba):
-    b, af, _ = _backend(use_numba=use_numba, ground_effect=False)
+    b, _, _ = _backend(use_numba=use_numba, ground_effect=False)
     u = _urdf_numbers()
     h = math.sqrt(u["mass"] * G / (4 * u["kf"]))
     # level flight at hover rpm: drag = -c_xy * sum(2 pi rpm / 60) * v  ->  v(t) = v0 exp(-k t)
@@ -124,7 +124,7 @@ def test_rotor_drag_decays_speed_exponentially(use_numba):
 
 
 def test_ground_effect_adds_thrust_near_the_ground(use_numba):
-    b, af, _ = _backend(use_numba=use_numba, drag=False)
+    b, _, _ = _backend(use_numba=use_numba, drag=False)
     u = _urdf_numbers()
     h = math.sqrt(u["mass"] * G / (4 * u["kf"]))
     z0 = 0.3

@@ -141,7 +141,7 @@ class Airframe:
 
     # ---- construction ----------------------------------------------------------------
     @classmethod
-    def from_urdf(cls, path: str | Path, gravity_mps2: float = 9.81) -> "Airframe":
+    def from_urdf(cls, path: str | Path, gravity_mps2: float = 9.81) -> Airframe:
         """Parse a gym-pybullet-drones-format URDF (``<properties>`` plus base_link)."""
         path = resolve_urdf(str(path))
         root = ET.parse(path).getroot()
@@ -188,7 +188,7 @@ class Airframe:
         )
 
     @classmethod
-    def from_config(cls, physics_cfg: Any) -> "Airframe":
+    def from_config(cls, physics_cfg: Any) -> Airframe:
         """The airframe of ``physics.urdf``; checks ``physics.mass_kg`` against the URDF.
 
         Raises :class:`hetnet_uav.config.ConfigError` (one line) on a mass mismatch.

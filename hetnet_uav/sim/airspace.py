@@ -12,12 +12,12 @@ In both, ``|target - spawn|`` is in ``[min_mission_distance_m, max_mission_dista
 points keep ``edge_margin_m`` from the lateral walls, spawns keep ``d_safe`` from each
 other and from ``avoid_pos_m`` (UAVs already flying), targets keep ``d_safe`` from each
 other and from ``avoid_target_m`` (unique targets), and no point lies inside an obstacle.
-Sampling is vectorized rejection in rounds (no per-UAV loop).
+Sampling is vectorized rejection in rounds (no per-UAV loop). The compiled form of the
+event checks used by QuadSwarm is :func:`hetnet_uav.sim.kernels.events_kernel`.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -158,52 +158,3 @@ class Airspace:
                                f"{self.layout} layout (placed {spawns.shape[0]}); the airspace is too crowded")
         return spawns, targets
 
-
-# ---- all events of one step in one compiled pass (used by QuadSwarm when numba is on) ----------
-def _events_kernel(pos, quat, target, diverged, size, d_safe, cos_flip, radius, obs_min, obs_max,
-                   flags, dist, pairs):  # pragma: no cover - compiled
-    """Fill ``flags (M,7)`` = [separation, ground, oob, obstacle, flipped, crashed, reached],
-    ``dist (M,)`` and ``pairs (M(M-1)/2, 2)``; return the number of violating pairs.
-
-    Same definitions as the :class:`Airspace` methods (exact pairwise differences)."""
-    m_n = pos.shape[0]
-    for m in range(m_n):
-        flags[m, 0] = False
-    n_pairs = 0
-    for i in range(m_n):
-        for j in range(i + 1, m_n):
-            dx = pos[i, 0] - pos[j, 0]
-            dy = pos[i, 1] - pos[j, 1]
-            dz = pos[i, 2] - pos[j, 2]
-            if math.sqrt(dx * dx + dy * dy + dz * dz) < d_safe:
-                flags[i, 0] = True
-                flags[j, 0] = True
-                pairs[n_pairs, 0] = i
-                pairs[n_pairs, 1] = j
-                n_pairs += 1
-    for m in range(m_n):
-        x, y, z = pos[m, 0], pos[m, 1], pos[m, 2]
-        flags[m, 1] = z <= 0.0
-        flags[m, 2] = x < 0.0 or x > size[0] or y < 0.0 or y > size[1] or z > size[2]
-        inside = False
-        for b in range(obs_min.shape[0]):
-            if (obs_min[b, 0] <= x <= obs_max[b, 0] and obs_min[b, 1] <= y <= obs_max[b, 1]
-                    and obs_min[b, 2] <= z <= obs_max[b, 2]):
-                inside = True
-        flags[m, 3] = inside
-        cos_tilt = 1.0 - 2.0 * (quat[m, 0] * quat[m, 0] + quat[m, 1] * quat[m, 1])
-        flags[m, 4] = cos_tilt < cos_flip or diverged[m]
-        flags[m, 5] = flags[m, 0] or flags[m, 1] or flags[m, 2] or flags[m, 3] or flags[m, 4]
-        tx, ty, tz = x - target[m, 0], y - target[m, 1], z - target[m, 2]
-        d = math.sqrt(tx * tx + ty * ty + tz * tz)
-        dist[m] = d
-        flags[m, 6] = d <= radius
-    return n_pairs
-
-
-try:
-    from numba import njit as _njit
-
-    events_kernel = _njit(cache=True)(_events_kernel)
-except ImportError:  # pragma: no cover
-    events_kernel = None

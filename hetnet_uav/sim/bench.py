@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -85,7 +85,7 @@ def run(num_uavs=(5, 10, 20, 30), quick: bool = False, backends=("dyn", "pybulle
         for m in num_uavs:
             try:
                 sw = _swarm(backend, int(m))
-            except Exception as exc:  # optional backend missing: a note, no record
+            except (ImportError, RuntimeError, ValueError) as exc:  # optional backend missing: a note, no record
                 from hetnet_uav.config import one_line_error
 
                 print(f"bench sim: skipping backend {backend!r}: {one_line_error(exc)}", file=sys.stderr)

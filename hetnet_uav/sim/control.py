@@ -18,7 +18,8 @@ is held by the physics backend for the whole period. Per UAV:
 4. X mixer ``(T, tau) -> f_i``, ``f_i`` clipped to ``[0, kf max_rpm^2]``,
    ``rpm_i = sqrt(f_i / kf)``, hence always in ``[0, max_rpm]``.
 
-The compiled kernel (numba) and the vectorized numpy form compute the same numbers.
+The compiled kernel (:func:`hetnet_uav.sim.kernels.pid_kernel`) and the vectorized numpy
+form here compute the same numbers.
 """
 
 from __future__ import annotations
@@ -29,14 +30,10 @@ from typing import Any
 import numpy as np
 
 from .airframe import Airframe
-
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover
-    njit = None
+from .kernels import INTEGRATE_BELOW_MPS  # conditional integration (anti-windup): only near the set-point
+from .kernels import pid_kernel as _pid_kernel_jit
 
 INTEGRAL_ACCEL_LIMIT_MPS2 = 1.0  # |ki * integral| bound (m/s^2)
-INTEGRATE_BELOW_MPS = 1.0  # conditional integration (anti-windup): only near the set-point
 
 
 def _gains(ctrl_cfg: Any, af: Airframe, gravity_mps2: float, dt_s: float) -> np.ndarray:
@@ -53,88 +50,10 @@ def _gains(ctrl_cfg: Any, af: Airframe, gravity_mps2: float, dt_s: float) -> np.
     ])
 
 
-def _pid_kernel(vel, quat, rates, v_cmd, integ, g, rpm_out):  # pragma: no cover - compiled
-    """Cascaded PID for every UAV (loop compiled by numba); writes ``rpm_out``, updates ``integ``."""
-    tan_tilt = math.tan(g[18])
-    mass, grav, kf, km, l = g[19], g[20], g[21], g[22], g[23]
-    ixx, iyy, izz, max_rpm, dt, t_max = g[24], g[25], g[26], g[27], g[28], g[29]
-    f_max = kf * max_rpm * max_rpm
-    a = np.empty(3)
-    for m in range(vel.shape[0]):
-        for k in range(3):
-            e = v_cmd[m, k] - vel[m, k]
-            ik = integ[m, k] + e * dt if abs(e) < INTEGRATE_BELOW_MPS else integ[m, k]
-            lim = g[6 + k]
-            if ik > lim:
-                ik = lim
-            elif ik < -lim:
-                ik = -lim
-            integ[m, k] = ik
-            a[k] = g[k] * e + g[3 + k] * ik + g[15 + k] * v_cmd[m, k]
-        a[2] += grav
-        az_lo, az_hi = 0.3 * grav, 0.9 * t_max / mass
-        if a[2] < az_lo:
-            a[2] = az_lo
-        elif a[2] > az_hi:
-            a[2] = az_hi
-        hxy = math.sqrt(a[0] * a[0] + a[1] * a[1])
-        hmax = a[2] * tan_tilt
-        if hxy > hmax:
-            a[0] *= hmax / hxy
-            a[1] *= hmax / hxy
-        qx, qy, qz, qw = quat[m, 0], quat[m, 1], quat[m, 2], quat[m, 3]
-        r00 = 1 - 2 * (qy * qy + qz * qz)
-        r01 = 2 * (qx * qy - qz * qw)
-        r02 = 2 * (qx * qz + qy * qw)
-        r10 = 2 * (qx * qy + qz * qw)
-        r11 = 1 - 2 * (qx * qx + qz * qz)
-        r12 = 2 * (qy * qz - qx * qw)
-        r20 = 2 * (qx * qz - qy * qw)
-        r21 = 2 * (qy * qz + qx * qw)
-        r22 = 1 - 2 * (qx * qx + qy * qy)
-        thrust = mass * (a[0] * r02 + a[1] * r12 + a[2] * r22)
-        if thrust < 0.0:
-            thrust = 0.0
-        an = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-        b3x, b3y, b3z = a[0] / an, a[1] / an, a[2] / an
-        # b2 = b3 x (1,0,0) normalized, b1 = b2 x b3
-        b2x, b2y, b2z = 0.0, b3z, -b3y
-        n2 = math.sqrt(b2y * b2y + b2z * b2z)
-        b2y, b2z = b2y / n2, b2z / n2
-        b1x = b2y * b3z - b2z * b3y
-        b1y = b2z * b3x - b2x * b3z
-        b1z = b2x * b3y - b2y * b3x
-        # E = R_d^T R, e_R = vee(E - E^T) / 2
-        e01 = b1x * r01 + b1y * r11 + b1z * r21
-        e02 = b1x * r02 + b1y * r12 + b1z * r22
-        e10 = b2x * r00 + b2y * r10 + b2z * r20
-        e12 = b2x * r02 + b2y * r12 + b2z * r22
-        e20 = b3x * r00 + b3y * r10 + b3z * r20
-        e21 = b3x * r01 + b3y * r11 + b3z * r21
-        erx = 0.5 * (e21 - e12)
-        ery = 0.5 * (e02 - e20)
-        erz = 0.5 * (e10 - e01)
-        wx, wy, wz = rates[m, 0], rates[m, 1], rates[m, 2]
-        tx = ixx * (-g[9] * erx - g[12] * wx) + (wy * izz * wz - wz * iyy * wy)
-        ty = iyy * (-g[10] * ery - g[13] * wy) + (wz * ixx * wx - wx * izz * wz)
-        tz = izz * (-g[11] * erz - g[14] * wz) + (wx * iyy * wy - wy * ixx * wx)
-        # mixer: f = T/4 + tau_x/(4l) [+,+,-,-] + tau_y/(4l) [-,+,+,-] + tau_z kf/(4 km) [-,+,-,+]
-        ct, cx, cy, cz = 0.25 * thrust, 0.25 * tx / l, 0.25 * ty / l, 0.25 * tz * kf / km
-        fs = (ct + cx - cy - cz, ct + cx + cy + cz, ct - cx + cy - cz, ct - cx - cy + cz)
-        for i in range(4):
-            fi = fs[i]
-            if not fi > 0.0:  # also catches NaN
-                fi = 0.0
-            elif fi > f_max:
-                fi = f_max
-            rpm_out[m, i] = math.sqrt(fi / kf)
-
-
-_pid_kernel_jit = njit(cache=True)(_pid_kernel) if njit is not None else None
 
 
 def pid_numpy(vel, quat, rates, v_cmd, integ, g, rpm_out) -> None:
-    """The vectorized numpy form of :func:`_pid_kernel` (same arguments, in place)."""
+    """The vectorized numpy form of :func:`hetnet_uav.sim.kernels.pid_kernel` (same arguments, in place)."""
     kp, ki, ilim, akp, akd, kdrag = g[0:3], g[3:6], g[6:9], g[9:12], g[12:15], g[15:18]
     tan_tilt = math.tan(g[18])
     mass, grav, kf, km, l = g[19], g[20], g[21], g[22], g[23]

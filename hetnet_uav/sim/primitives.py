@@ -17,7 +17,8 @@ A name is ``hover`` or a concatenation of signed axes: ``+x``, ``-z``, ``+x+y``,
 from __future__ import annotations
 
 import re
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 

@@ -9,16 +9,13 @@ from typing import Any
 import numpy as np
 
 from .airframe import Airframe
-from .airspace import Airspace, events_kernel
+from .airspace import Airspace
 from .backends import make_backend
-from .backends.dyn import DynBackend, _dyn_kernel_jit
-from .control import CascadedPID, _pid_kernel_jit
+from .backends.dyn import DynBackend
+from .control import CascadedPID
+from .kernels import events_kernel
+from .kernels import fused_step as _fused_step_jit
 from .primitives import PrimitiveTable
-
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover
-    njit = None
 
 _LEVEL = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -56,39 +53,6 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     v = a.view()
     v.flags.writeable = False
     return v
-
-
-def _fused_step(ids, velocity_mode, vel_table, amot_table, hover_rpm, max_rpm, pos, quat, vel, rates, rpm, a_mot,
-                integ, gains, n_sub, h, phys, diverged, target, size, d_safe, cos_flip, radius, obs_min, obs_max,
-                flags, dist, pairs, v_cmd):  # pragma: no cover - compiled
-    """One swarm step in one compiled call: primitives -> rpm (PID or pattern) -> a_mot ->
-    dyn substeps -> events. Same kernels as the modular path; returns the number of
-    separation pairs, or -1 for a primitive id out of range."""
-    n_prim = vel_table.shape[0]
-    for m in range(ids.shape[0]):
-        if ids[m] < 0 or ids[m] >= n_prim:
-            return -1
-    if velocity_mode:
-        for m in range(ids.shape[0]):
-            for k in range(3):
-                v_cmd[m, k] = vel_table[ids[m], k]
-        _pid_kernel_jit(vel, quat, rates, v_cmd, integ, gains, rpm)
-    else:
-        for m in range(ids.shape[0]):
-            for i in range(4):
-                r = hover_rpm + amot_table[ids[m], i] * (max_rpm - hover_rpm)
-                rpm[m, i] = min(max(r, 0.0), max_rpm)
-    span = max_rpm - hover_rpm
-    for m in range(ids.shape[0]):
-        for i in range(4):
-            a_mot[m, i] = min(max((rpm[m, i] - hover_rpm) / span, -1.0), 1.0)
-    _dyn_kernel_jit(pos, quat, vel, rates, rpm, n_sub, h, phys, diverged)
-    return events_kernel(pos, quat, target, diverged, size, d_safe, cos_flip, radius, obs_min, obs_max,
-                         flags, dist, pairs)
-
-
-_fused_step_jit = (njit(cache=True)(_fused_step)
-                   if njit is not None and _dyn_kernel_jit is not None and events_kernel is not None else None)
 
 
 class QuadSwarm:

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..airframe import Airframe
+from ..kernels import dyn_kernel as _dyn_kernel_jit
 from .base import (
     DIVERGED_POS_M,
     DIVERGED_RATE_RPS,
@@ -36,11 +37,6 @@ from .base import (
     quat_to_rotmat,
 )
 
-try:  # numba is a hard dependency, but keep the numpy path importable without it
-    from numba import njit
-except ImportError:  # pragma: no cover
-    njit = None
-
 
 def _params(af: Airframe, cfg: Any) -> np.ndarray:
     """Flat float64 parameter vector for the compiled kernel (order matters)."""
@@ -53,110 +49,6 @@ def _params(af: Airframe, cfg: Any) -> np.ndarray:
     ])
 
 
-def _dyn_kernel(pos, quat, vel, rates, rpm, n_sub, h, p, diverged):  # pragma: no cover - compiled
-    """Advance every UAV ``n_sub`` substeps of ``h`` s in place (loop compiled by numba)."""
-    mass, g, kf, km, l = p[0], p[1], p[2], p[3], p[4]
-    ixx, iyy, izz, cdxy, cdz = p[5], p[6], p[7], p[8], p[9]
-    drag_on, ge_on, ge_c, prop_r, h_clip = p[10], p[11], p[12], p[13], p[14]
-    v_max, w_max, x_max = p[15], p[16], p[17]
-    for m in range(pos.shape[0]):
-        px, py, pz = pos[m, 0], pos[m, 1], pos[m, 2]
-        qx, qy, qz, qw = quat[m, 0], quat[m, 1], quat[m, 2], quat[m, 3]
-        vx, vy, vz = vel[m, 0], vel[m, 1], vel[m, 2]
-        wx, wy, wz = rates[m, 0], rates[m, 1], rates[m, 2]
-        f0 = kf * rpm[m, 0] * rpm[m, 0]
-        f1 = kf * rpm[m, 1] * rpm[m, 1]
-        f2 = kf * rpm[m, 2] * rpm[m, 2]
-        f3 = kf * rpm[m, 3] * rpm[m, 3]
-        tz = (km / kf) * (-f0 + f1 - f2 + f3)
-        wsum = (rpm[m, 0] + rpm[m, 1] + rpm[m, 2] + rpm[m, 3]) * (2.0 * math.pi / 60.0)
-        for _ in range(n_sub):
-            # rotation matrix (body -> world)
-            r00 = 1 - 2 * (qy * qy + qz * qz)
-            r01 = 2 * (qx * qy - qz * qw)
-            r02 = 2 * (qx * qz + qy * qw)
-            r10 = 2 * (qx * qy + qz * qw)
-            r11 = 1 - 2 * (qx * qx + qz * qz)
-            r12 = 2 * (qy * qz - qx * qw)
-            r20 = 2 * (qx * qz - qy * qw)
-            r21 = 2 * (qy * qz + qx * qw)
-            r22 = 1 - 2 * (qx * qx + qy * qy)
-            g0, g1, g2, g3 = 0.0, 0.0, 0.0, 0.0
-            if ge_on > 0.0 and r22 > 0.0:
-                # prop heights: hub (+-l, +-l, 0) in the body frame -> world z
-                ua, ub = r20 * l, r21 * l
-                h0 = max(pz + ua + ub, h_clip)
-                h1 = max(pz - ua + ub, h_clip)
-                h2 = max(pz - ua - ub, h_clip)
-                h3 = max(pz + ua - ub, h_clip)
-                c = ge_c * (0.25 * prop_r) ** 2
-                g0 = f0 * c / (h0 * h0)
-                g1 = f1 * c / (h1 * h1)
-                g2 = f2 * c / (h2 * h2)
-                g3 = f3 * c / (h3 * h3)
-            t0, t1, t2, t3 = f0 + g0, f1 + g1, f2 + g2, f3 + g3
-            thrust = t0 + t1 + t2 + t3
-            tx = (t0 + t1 - t2 - t3) * l
-            ty = (-t0 + t1 + t2 - t3) * l
-            ax = r02 * thrust
-            ay = r12 * thrust
-            az = r22 * thrust
-            if drag_on > 0.0:
-                bx = r00 * vx + r10 * vy + r20 * vz  # body-frame velocity R^T v
-                by = r01 * vx + r11 * vy + r21 * vz
-                bz = r02 * vx + r12 * vy + r22 * vz
-                dx, dy, dz = -cdxy * bx * wsum, -cdxy * by * wsum, -cdz * bz * wsum
-                ax += r00 * dx + r01 * dy + r02 * dz
-                ay += r10 * dx + r11 * dy + r12 * dz
-                az += r20 * dx + r21 * dy + r22 * dz
-            ax /= mass
-            ay /= mass
-            az = az / mass - g
-            px += vx * h + 0.5 * ax * h * h
-            py += vy * h + 0.5 * ay * h * h
-            pz += vz * h + 0.5 * az * h * h
-            vx += ax * h
-            vy += ay * h
-            vz += az * h
-            # Euler's equation, body rates
-            jwx, jwy, jwz = ixx * wx, iyy * wy, izz * wz
-            cx = wy * jwz - wz * jwy
-            cy = wz * jwx - wx * jwz
-            cz = wx * jwy - wy * jwx
-            wx += h * (tx - cx) / ixx
-            wy += h * (ty - cy) / iyy
-            wz += h * (tz - cz) / izz
-            # q <- q * [sin(|w|h/2) w/|w|, cos(|w|h/2)]
-            wn = math.sqrt(wx * wx + wy * wy + wz * wz)
-            if wn > 1e-12:
-                half = 0.5 * wn * h
-                s = math.sin(half) / wn
-                ex, ey, ez, ew = wx * s, wy * s, wz * s, math.cos(half)
-                nx = qw * ex + qx * ew + qy * ez - qz * ey
-                ny = qw * ey - qx * ez + qy * ew + qz * ex
-                nz = qw * ez + qx * ey - qy * ex + qz * ew
-                nw = qw * ew - qx * ex - qy * ey - qz * ez
-                qn = math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
-                qx, qy, qz, qw = nx / qn, ny / qn, nz / qn, nw / qn
-        finite = (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz) and math.isfinite(vx)
-                  and math.isfinite(vy) and math.isfinite(vz) and math.isfinite(wx) and math.isfinite(wy)
-                  and math.isfinite(wz) and math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz)
-                  and math.isfinite(qw))
-        bad = (not finite or abs(px) > x_max or abs(py) > x_max or abs(pz) > x_max
-               or vx * vx + vy * vy + vz * vz > v_max * v_max or wx * wx + wy * wy + wz * wz > w_max * w_max)
-        diverged[m] = bad
-        if bad:  # keep the pre-step position, level and at rest
-            quat[m, 0], quat[m, 1], quat[m, 2], quat[m, 3] = 0.0, 0.0, 0.0, 1.0
-            vel[m, 0], vel[m, 1], vel[m, 2] = 0.0, 0.0, 0.0
-            rates[m, 0], rates[m, 1], rates[m, 2] = 0.0, 0.0, 0.0
-            continue
-        pos[m, 0], pos[m, 1], pos[m, 2] = px, py, pz
-        quat[m, 0], quat[m, 1], quat[m, 2], quat[m, 3] = qx, qy, qz, qw
-        vel[m, 0], vel[m, 1], vel[m, 2] = vx, vy, vz
-        rates[m, 0], rates[m, 1], rates[m, 2] = wx, wy, wz
-
-
-_dyn_kernel_jit = njit(cache=True)(_dyn_kernel) if njit is not None else None
 
 
 def _quat_mul_exp(quat: np.ndarray, rates: np.ndarray, h: float) -> np.ndarray:
@@ -178,7 +70,7 @@ def _quat_mul_exp(quat: np.ndarray, rates: np.ndarray, h: float) -> np.ndarray:
 
 def dyn_step_numpy(pos, quat, vel, rates, rpm, n_sub: int, h: float, af: Airframe, cfg: Any,
                    diverged: np.ndarray) -> None:
-    """The numpy form of :func:`_dyn_kernel` (vectorized over UAVs), in place."""
+    """The numpy form of :func:`hetnet_uav.sim.kernels.dyn_kernel` (vectorized over UAVs), in place."""
     g = float(cfg.gravity_mps2)
     x0 = pos.copy()
     p, q, v, w = pos.copy(), quat.copy(), vel.copy(), rates.copy()
@@ -241,4 +133,4 @@ class DynBackend(PhysicsBackend):
                            self.substeps, self.sub_dt_s, self.airframe, self.cfg, self.diverged)
 
 
-__all__ = ["DynBackend", "dyn_step_numpy", "RPM_TO_RADPS"]
+__all__ = ["RPM_TO_RADPS", "DynBackend", "dyn_step_numpy"]
