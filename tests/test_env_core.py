@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 import pytest
+from test_env_fakes import FixedNetwork, KinematicSwarm
 
 from hetnet_uav.config import compose
 from hetnet_uav.env import OFFLOAD, RECALL, SwarmEnv
-from test_env_fakes import FixedNetwork, KinematicSwarm
 
 M = 5
 
@@ -43,7 +43,7 @@ def test_spaces_and_shapes():
 def test_reward_components_hand_computed():
     env = make_env()
     env.reset(seed=0)
-    sw, net = env.swarm, env.network
+    sw, _net = env.swarm, env.network
     # UAV 0 flies +x (a_mot = 0.5 each rotor) toward a target 40 m ahead of its next position,
     # requesting node 2 (the HAPS, 30 Mbps) from node 0: one handover
     start = np.array([100.0, 500.0, 100.0])
