@@ -240,7 +240,8 @@ def test_unusable_directories_give_one_line_errors(tmp_path, case):
     with pytest.raises(AnalysisInputError) as err:
         make_figures([d])
     msg = str(err.value)
-    assert "\n" not in msg and str(d) in msg or (case == "all_failed" and "no complete run" in msg)
+    assert "\n" not in msg
+    assert (str(d) in msg) if case != "all_failed" else msg.startswith("no complete run")
     expected = {"empty": "not a hetnet-uav run", "foreign_hydra": "method.name", "random_files": "not a hetnet-uav run",
                 "absent": "no such directory", "all_failed": "boom"}[case]
     assert expected in msg

@@ -19,6 +19,8 @@ from typing import Iterable, List, Optional, Sequence, Tuple
 
 import pandas as pd
 
+from hetnet_uav.config.errors import UserError
+
 #: Columns of episodes.csv / eval.csv that the figures and tables read.
 REQUIRED_COLUMNS = ("episode", "transport_reward", "survival_steps", "comm_reward", "ho_prob")
 
@@ -29,8 +31,9 @@ _SKIP_DIRS = {"checkpoints", "tb", "figures", ".submitit", "__pycache__"}
 MAX_SEARCH_DEPTH = 5
 
 
-class AnalysisInputError(ValueError):
-    """A directory given to the analysis is empty, missing or not a hetnet-uav run. One line."""
+class AnalysisInputError(UserError, ValueError):
+    """A directory given to the analysis is empty, missing or not a hetnet-uav run. One line;
+    the CLI prints it without a traceback (a :class:`hetnet_uav.config.UserError`)."""
 
 
 @dataclass
