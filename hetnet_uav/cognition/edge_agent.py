@@ -104,6 +104,8 @@ class EdgeAgents:
         idx = np.flatnonzero(trig & ~np.asarray(busy, dtype=bool))
         slots, found = self.memory.retrieve(idx, kin[idx], self.k)
         self.memory.open(everyone, kin, sem.neighbour_zone, sem.link_state, sem.target_state)
+        if idx.size == 0:
+            return EdgeTick(idx, [], sem, trig)
         names = snap["node_names"]
         mem = self.memory
         # gather everything per prompt as Python scalars at once (vectorized), then format
