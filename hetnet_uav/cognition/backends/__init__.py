@@ -18,10 +18,11 @@ def make_backend(backend_cfg, tier: str, cognition_cfg=None) -> LLMBackend:
         raise ValueError(f"tier must be 'edge' or 'haps', got {tier!r}")
     kind = backend_cfg.backend
     if kind == "rule":
+        # named as what it is, whatever llm.<tier>.model says (e.g. llm=openai llm.haps.backend=rule)
         if tier == "edge":
-            return RuleEdgeBackend(float(backend_cfg.get("rule_example_blend", 0.5)), backend_cfg.model or "rule-edge")
+            return RuleEdgeBackend(float(backend_cfg.get("rule_example_blend", 0.5)), "rule-edge")
         frac = float(cognition_cfg.haps_near_quota_fraction) if cognition_cfg is not None else 0.8
-        return RuleHapsBackend(frac, backend_cfg.model or "rule-haps")
+        return RuleHapsBackend(frac, "rule-haps")
     if kind == "openai":
         return OpenAIBackend.from_config(backend_cfg)
     if kind == "replay":
