@@ -279,3 +279,18 @@ def test_no_ground_effect_when_upside_down():
     b.step(np.full((2, 4), hover_rpm_by_hand(af, g)))
     np.testing.assert_allclose(b.vel_mps[:, 2], -2.0 * g * 0.05, rtol=1e-9)
     b.close()
+
+
+def test_no_collisions_between_uavs_and_no_ground_plane(pb5):
+    """Overlapping collision discs do not push apart; z = 0 is not a floor (airspace events)."""
+    b, af, cfg = pb5
+    g = float(cfg.physics.gravity_mps2)
+    pos = np.array([[0.0, 0.0, 100.0], [0.1, 0.0, 100.0], [0.0, 0.1, 100.05], [50.0, 0.0, 0.5], [60.0, 0.0, 0.5]])
+    place(b, pos)
+    rpm = np.full((5, 4), hover_rpm_by_hand(af, g))
+    rpm[3:] = 0.0  # the last two fall through z = 0
+    for _ in range(20):  # 1 s
+        b.step(rpm)
+    np.testing.assert_allclose(b.pos_m[:3], pos[:3], atol=1e-6)  # discs of radius 0.35 m overlap
+    h, n = 0.05 / int(cfg.physics.substeps), 20 * int(cfg.physics.substeps)
+    np.testing.assert_allclose(b.pos_m[3:, 2], 0.5 - g * h * h * n * (n + 1) / 2, atol=1e-8)  # ~ -4.4 m
