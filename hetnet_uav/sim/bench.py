@@ -1,8 +1,10 @@
 """Simulator benchmark: drone-steps per second (20 Hz control steps x UAVs).
 
 ``bench="sim_step"`` times :meth:`QuadSwarm.step` (primitive -> cascaded PID -> physics
-substeps -> events), with crashed UAVs respawned, one process. With ``breakdown=True``
-the dyn backend's step is also split into its stages (``sim_stage:<stage>``, us/step).
+substeps -> events), with crashed UAVs respawned, one process, by the wall clock;
+``sim_step_cpu`` is the same run divided by the process's CPU time (less sensitive to other
+load on the machine; pybullet's work is in-process, so it is counted too). With ``breakdown=True``
+the dyn backend's step is also split into its stages (``sim_stage:<stage>``, CPU us/step).
 A backend that cannot be built (e.g. gym-pybullet-drones absent) is skipped with a note
 on stderr and no record.
 """
@@ -24,12 +26,12 @@ def _swarm(backend: str, m: int, overrides: Iterable[str] = ()):
     return QuadSwarm(cfg.physics, cfg.scenario, seed=0)
 
 
-def _time_swarm(sw, seconds: float, rng: np.random.Generator) -> float:
-    """Drone-steps per second of ``sw.step`` over about ``seconds`` of wall time."""
+def _time_swarm(sw, seconds: float, rng: np.random.Generator) -> tuple[float, float]:
+    """Drone-steps per second of ``sw.step`` over about ``seconds``: (wall clock, process CPU time)."""
     m = sw.num_uavs
     prims = rng.integers(0, sw.num_primitives, (64, m))
     sw.step(prims[0])  # warm-up (numba loads its cache / compiles here)
-    steps, t0 = 0, time.perf_counter()
+    steps, t0, c0 = 0, time.perf_counter(), time.process_time()
     deadline = t0 + seconds
     while True:
         for k in range(20):
@@ -39,11 +41,15 @@ def _time_swarm(sw, seconds: float, rng: np.random.Generator) -> float:
         steps += 20
         now = time.perf_counter()
         if now >= deadline:
-            return steps * m / (now - t0)
+            cpu = max(time.process_time() - c0, 1e-9)
+            return steps * m / (now - t0), steps * m / cpu
 
 
 def _breakdown(sw, n: int) -> dict:
-    """Mean wall time (us) per control step of each stage of the dyn swarm step."""
+    """Mean process CPU time (us) per control step of each stage of the dyn swarm step.
+
+    ``controller``, ``physics`` and ``events`` are the modular calls; ``total`` is the fused
+    compiled step that :meth:`QuadSwarm.step` uses (hence less than their sum)."""
     m = sw.num_uavs
     prim = np.ones(m, dtype=np.int64)
     stages = {
@@ -54,14 +60,14 @@ def _breakdown(sw, n: int) -> dict:
     out = {}
     for name, fn in stages.items():
         fn()
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(n):
             fn()
-        out[name] = (time.perf_counter() - t0) / n * 1e6
-    t0 = time.perf_counter()
+        out[name] = (time.process_time() - t0) / n * 1e6
+    t0 = time.process_time()
     for _ in range(n):
         sw.step(prim)
-    out["total"] = (time.perf_counter() - t0) / n * 1e6
+    out["total"] = (time.process_time() - t0) / n * 1e6
     return out
 
 
@@ -79,6 +85,11 @@ def run(num_uavs=(5, 10, 20, 30), quick: bool = False, backends=("dyn", "pybulle
         num_uavs = (num_uavs,)
     if isinstance(backends, str):
         backends = (backends,)
+    from hetnet_uav.sim.backends import BACKENDS
+
+    unknown = [b for b in backends if b not in BACKENDS]
+    if unknown:
+        raise ValueError(f"backends: unknown {unknown}; allowed: {', '.join(BACKENDS)}")
     window = float(seconds) if seconds is not None else (0.3 if quick else 2.0)
     records: list[dict] = []
     for backend in backends:
@@ -91,14 +102,16 @@ def run(num_uavs=(5, 10, 20, 30), quick: bool = False, backends=("dyn", "pybulle
                 print(f"bench sim: skipping backend {backend!r}: {one_line_error(exc)}", file=sys.stderr)
                 break
             try:
-                rate = _time_swarm(sw, window, np.random.default_rng(seed))
+                rate, rate_cpu = _time_swarm(sw, window, np.random.default_rng(seed))
                 records.append({"bench": "sim_step", "backend": backend, "num_uavs": int(m), "value": rate,
                                 "unit": "drone-steps/s"})
+                records.append({"bench": "sim_step_cpu", "backend": backend, "num_uavs": int(m), "value": rate_cpu,
+                                "unit": "drone-steps/CPU-s"})
                 if breakdown and backend == "dyn":
                     n = 500 if quick else 3000
                     for stage, us in _breakdown(sw, n).items():
                         records.append({"bench": f"sim_stage:{stage}", "backend": backend, "num_uavs": int(m),
-                                        "value": us, "unit": "us/step"})
+                                        "value": us, "unit": "CPU-us/step"})
             finally:
                 sw.close()
     return records

@@ -120,7 +120,7 @@ def _dyn_kernel(pos, quat, vel, rates, rpm, n_sub, h, p, diverged):  # pragma: n
         rates[m, 0], rates[m, 1], rates[m, 2] = wx, wy, wz
 
 
-dyn_kernel = njit(cache=True)(_dyn_kernel)
+dyn_kernel = njit(cache=True, error_model="numpy")(_dyn_kernel)
 
 
 def _pid_kernel(vel, quat, rates, v_cmd, integ, g, rpm_out):  # pragma: no cover - compiled
@@ -199,7 +199,7 @@ def _pid_kernel(vel, quat, rates, v_cmd, integ, g, rpm_out):  # pragma: no cover
             rpm_out[m, i] = math.sqrt(fi / kf)
 
 
-pid_kernel = njit(cache=True)(_pid_kernel)
+pid_kernel = njit(cache=True, error_model="numpy")(_pid_kernel)
 
 
 def _events_kernel(pos, quat, target, diverged, size, d_safe, cos_flip, radius, obs_min, obs_max,
@@ -243,7 +243,7 @@ def _events_kernel(pos, quat, target, diverged, size, d_safe, cos_flip, radius, 
     return n_pairs
 
 
-events_kernel = njit(cache=True)(_events_kernel)
+events_kernel = njit(cache=True, error_model="numpy")(_events_kernel)
 
 
 def _fused_step(ids, velocity_mode, vel_table, amot_table, hover_rpm, max_rpm, pos, quat, vel, rates, rpm, a_mot,
@@ -275,4 +275,4 @@ def _fused_step(ids, velocity_mode, vel_table, amot_table, hover_rpm, max_rpm, p
                          flags, dist, pairs)
 
 
-fused_step = njit(cache=True)(_fused_step)
+fused_step = njit(cache=True, error_model="numpy")(_fused_step)
