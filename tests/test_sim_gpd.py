@@ -54,6 +54,7 @@ def test_missing_package_fails_in_one_line_with_the_install_command(monkeypatch)
     assert HINT in msg and "\n" not in msg and msg.startswith("physics.backend=gpd")
 
 
+@pytest.mark.optional
 def test_mode_gravity_and_urdf_are_ours(gpd_installed):
     from gym_pybullet_drones.utils.enums import Physics
 
@@ -69,6 +70,7 @@ def test_mode_gravity_and_urdf_are_ours(gpd_installed):
     b.close()
 
 
+@pytest.mark.optional
 def test_hover_and_free_fall(gpd_installed):
     b, af, cfg = build("gpd", 3, *NO_DRAG_GE)
     g = float(cfg.physics.gravity_mps2)
@@ -86,6 +88,7 @@ def test_hover_and_free_fall(gpd_installed):
     b.close()
 
 
+@pytest.mark.optional
 def test_set_state_subset_and_body_rates(gpd_installed):
     b, _, _ = build("gpd", 3, *NO_DRAG_GE)
     place(b, np.c_[np.arange(3) * 10.0, np.zeros(3), np.full(3, 50.0)])
@@ -101,6 +104,7 @@ def test_set_state_subset_and_body_rates(gpd_installed):
     b.close()
 
 
+@pytest.mark.optional
 def test_agrees_with_dyn_closed_loop_5s(gpd_installed):
     m = 3
 

@@ -17,10 +17,10 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from hetnet_uav.config import compose  # noqa: E402
-from hetnet_uav.sim.airframe import Airframe  # noqa: E402
-from hetnet_uav.sim.backends import make_backend  # noqa: E402
-from hetnet_uav.sim.control import CascadedPID  # noqa: E402
+from hetnet_uav.config import compose
+from hetnet_uav.sim.airframe import Airframe
+from hetnet_uav.sim.backends import make_backend
+from hetnet_uav.sim.control import CascadedPID
 
 LEVEL = np.array([0.0, 0.0, 0.0, 1.0])
 STEPS_5S = 100  # 5 s at dt = 0.05 s
@@ -87,7 +87,7 @@ def test_free_fall_with_rotors_off(pb5):
 
 
 def test_set_state_of_a_subset(pb5):
-    b, af, _ = pb5
+    b, _, _ = pb5
     place(b, np.c_[np.arange(5.0), np.zeros(5), np.full(5, 50.0)])
     before = (b.pos_m.copy(), b.quat_xyzw.copy())
     idx = np.array([1, 3])
@@ -114,7 +114,7 @@ def test_body_rates_are_body_frame(pb5):
     """Spin about body z while body z points along world -y (roll +90 deg)."""
     import pybullet
 
-    b, af, _ = pb5
+    b, _, _ = pb5
     roll = np.array([math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4)])
     spin = 2.0  # rad/s about body z, a principal axis: no gyroscopic torque
     k = 5

@@ -67,7 +67,7 @@ def _pkg_resources_standin() -> types.ModuleType:
         spec = importlib.util.find_spec(package)
         if spec is None or not spec.submodule_search_locations:
             raise ImportError(f"no package {package!r}")
-        return os.path.join(list(spec.submodule_search_locations)[0], *resource.split("/"))
+        return os.path.join(next(iter(spec.submodule_search_locations)), *resource.split("/"))
 
     mod.resource_filename = resource_filename  # type: ignore[attr-defined]
     return mod
@@ -107,7 +107,7 @@ def _aviary_class(ctrl_aviary: type) -> type:
             self._hetnet_gravity = gravity_mps2
             super().__init__(**kwargs)
 
-        def _parseURDFParameters(self):  # noqa: N802 - gym-pybullet-drones' name
+        def _parseURDFParameters(self):
             # runs after BaseAviary set G = 9.8 and URDF = '<model>.urdf', before either is used
             import gym_pybullet_drones
 
@@ -161,8 +161,8 @@ class GPDBackend(PhysicsBackend):
             warnings.simplefilter("ignore")  # pkg_resources' '..' deprecation, gymnasium's checks
             self._env = _aviary_class(ctrl_aviary)(
                 urdf, self.gravity_mps2, num_drones=m, initial_xyzs=grid, initial_rpys=np.zeros((m, 3)),
-                physics=self.gpd_physics, pyb_freq=int(round(ctrl_hz)) * self.substeps,
-                ctrl_freq=int(round(ctrl_hz)), gui=False, record=False, obstacles=False, user_debug_gui=False)
+                physics=self.gpd_physics, pyb_freq=round(ctrl_hz) * self.substeps,
+                ctrl_freq=round(ctrl_hz), gui=False, record=False, obstacles=False, user_debug_gui=False)
         env = self._env
         if not (math.isclose(env.M, airframe.mass_kg) and math.isclose(env.KF, airframe.kf)
                 and math.isclose(env.MAX_RPM, airframe.max_rpm, rel_tol=1e-9)):
@@ -225,4 +225,4 @@ class GPDBackend(PhysicsBackend):
             env.close()
 
 
-__all__ = ["GPDBackend", "INSTALL_HINT", "import_gpd"]
+__all__ = ["INSTALL_HINT", "GPDBackend", "import_gpd"]

@@ -31,13 +31,15 @@ maths is vectorized numpy.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from collections import deque
+from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import partial
 from itertools import chain, repeat
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import pybullet
@@ -285,10 +287,8 @@ class PyBulletBackend(PhysicsBackend):
                 pass
 
     def __del__(self) -> None:  # a forgotten close() must not leak a pybullet client
-        try:
+        with contextlib.suppress(Exception):  # best effort at interpreter shutdown
             self.close()
-        except Exception:  # pragma: no cover - best effort at interpreter shutdown
-            pass
 
 
 __all__ = ["PyBulletBackend"]
