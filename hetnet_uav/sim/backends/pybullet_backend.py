@@ -22,11 +22,11 @@ handling between UAVs (ground and separation are airspace events, detected by th
 pybullet's default linear/angular damping (0.04) removed, its 100 m/s / 100 rad/s velocity
 clamp lifted, sleeping disabled (a hovering body would otherwise be deactivated).
 pybullet integrates semi-implicitly (``v += a h; x += v h``), ``dyn`` exactly for constant
-acceleration: positions differ by ``a h t / 2`` (see docs/modeling/sim_backends.md).
+acceleration: positions differ by ``(h / 2) (v(t) - v(0))`` (docs/modeling/sim_backends.md).
 
-pybullet has no batched body API, so the substep loop calls it once per UAV and call
-(positional arguments: keyword parsing costs about as much as the call itself); all
-maths is vectorized numpy.
+pybullet has no batched body API, so each substep issues its calls per UAV, driven by
+``map()`` with positional arguments (keyword parsing costs about as much as the call);
+all maths is vectorized numpy over the UAVs.
 """
 
 from __future__ import annotations
