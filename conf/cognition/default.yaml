@@ -14,3 +14,5 @@ warning_factor: 3.0          # Warning zone: d_safe <= d <= 3 d_safe (Sec. IV-D)
 target_near_m: 50.0
 target_far_m: 200.0
 haps_near_quota_fraction: 0.8
+write_transcript: true       # llm_transcript.jsonl in the run directory
+wait_margin_s: 5.0           # on_late=wait: wall time beyond the backend's timeout budget before giving up [s]
