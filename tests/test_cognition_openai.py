@@ -145,7 +145,7 @@ def test_concurrency_bound_is_respected(loop):
 def test_run_completes_with_every_failure_kind(tmp_path):
     """A wrapped run against the server, one failure kind per UAV: the run completes, each
     failure is counted, the transcript has one record per call."""
-    kinds = {0: "ok", 1: "429", 2: "500", 3: "broken", 4: "free", 5: "slow"}
+    kinds = {0: "ok", 1: "429", 2: "500", 3: "broken", 4: "free", 5: "slow", 6: "late_ok"}
 
     def responder(req, i):
         p = req["messages"][-1]["content"]
@@ -161,31 +161,35 @@ def test_run_completes_with_every_failure_kind(tmp_path):
         if kind == "free":
             return Reply("Safety first, obviously.")
         if kind == "slow":
-            return Reply("[0, 0, 1]", delay_s=1.0)
+            return Reply("[0, 0, 1]", delay_s=1.0)  # beyond timeout_s = 0.5 on both attempts
+        if kind == "late_ok":
+            return Reply("[0.1, 0.2, 0.7]", delay_s=0.15)  # slow but within the timeout: waited for
         return Reply("[0.6, 0.2, 0.2]")
 
     with FakeChatServer(responder) as server:
         cfg = cfg_for("cognition.trigger=always", "llm=openai", f"llm.edge.base_url={server.base_url}",
-                      f"llm.haps.base_url={server.base_url}", "llm.edge.timeout_s=0.3", "llm.edge.max_retries=1",
-                      "llm.edge.retry_backoff_s=0.01", num_uavs=6)
-        env = FakeSwarmEnv(num_uavs=6)
+                      f"llm.haps.base_url={server.base_url}", "llm.edge.timeout_s=0.5", "llm.edge.max_retries=1",
+                      "llm.edge.retry_backoff_s=0.01", num_uavs=7)
+        env = FakeSwarmEnv(num_uavs=7)
         FakeRouting.install(env)
         w = CognitiveSwarmEnv(env, cfg, tmp_path)
         w.reset()
         for _ in range(59):  # edge ticks at 0, 20, 40 (answers at 12, 32, 52); HAPS at 0 (-> 51)
-            w.step(np.zeros(6, dtype=int))
+            w.step(np.zeros(7, dtype=int))
         w.close()
     np.testing.assert_allclose(env.weights[0], [0.6, 0.2, 0.2])
-    np.testing.assert_allclose(env.weights[1:], np.full((5, 3), 1 / 3))  # all kept their weights
-    assert w.totals["edge_calls"] == 18 and w.totals["edge_failures"] == 15
+    np.testing.assert_allclose(env.weights[6], [0.1, 0.2, 0.7])
+    np.testing.assert_allclose(env.weights[1:6], np.full((5, 3), 1 / 3))  # all kept their weights
+    assert w.totals["edge_calls"] == 21 and w.totals["edge_failures"] == 15
     assert env.directives_log == [(51, [1, 0])]
     from hetnet_uav.cognition.transcript import read_transcript
 
     recs = list(read_transcript(tmp_path / "llm_transcript.jsonl"))
     edge = [r for r in recs if r["tier"] == "edge"]
-    assert len(edge) == 18 and len([r for r in recs if r["tier"] == "haps"]) == 1
-    by_caller = {u: [r for r in edge if r["caller"] == u] for u in range(6)}
-    assert all(not r["failure"] and r["outcome"] == "ok" for r in by_caller[0])
+    assert len(edge) == 21 and len([r for r in recs if r["tier"] == "haps"]) == 1
+    by_caller = {u: [r for r in edge if r["caller"] == u] for u in range(7)}
+    assert all(not r["failure"] and r["outcome"] == "ok" for r in by_caller[0] + by_caller[6])
+    assert all(r["applied_step"] == r["request_step"] + 12 and r["wall_latency_s"] >= 0.15 for r in by_caller[6])
     assert all(r["failure"] for u in range(1, 6) for r in by_caller[u])
     assert all(r["outcome"] == "no_list" for r in by_caller[4])  # free text: parse failure
     assert all(r["outcome"] == "error" and "RateLimitError" in r["error"] for r in by_caller[1])
