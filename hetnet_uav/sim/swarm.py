@@ -83,6 +83,8 @@ class QuadSwarm:
         self._dist = np.zeros(m)
         self._pairs = np.zeros((m * (m - 1) // 2, 2), dtype=np.int64)
         self._v_cmd = np.zeros((m, 3))
+        self._velocity_mode = self.mode == "velocity"
+        self._hover_rpm, self._max_rpm = self.airframe.hover_rpm, self.airframe.max_rpm
         self._fused = (self._use_numba and _fused_step_jit is not None and isinstance(self.backend, DynBackend)
                        and self.backend.use_numba)
         if self._fused:  # one rpm buffer shared with the backend
@@ -183,9 +185,9 @@ class QuadSwarm:
         ids = primitive
         if not (isinstance(ids, np.ndarray) and ids.dtype == np.int64 and ids.shape == (self.num_uavs,)):
             ids = self.primitives.check(primitive, self.num_uavs).astype(np.int64)
-        b, sp, af, c = self.backend, self.airspace, self.airframe, self.controller
-        n = _fused_step_jit(ids, self.mode == "velocity", self.primitives.velocity_mps, self.primitives.a_mot,
-                            af.hover_rpm, af.max_rpm, b.pos_m, b.quat_xyzw, b.vel_mps, b.rates_rps, self._rpm,
+        b, sp, c = self.backend, self.airspace, self.controller
+        n = _fused_step_jit(ids, self._velocity_mode, self.primitives.velocity_mps, self.primitives.a_mot,
+                            self._hover_rpm, self._max_rpm, b.pos_m, b.quat_xyzw, b.vel_mps, b.rates_rps, self._rpm,
                             self._a_mot, c.integral, c._g, b.substeps, b.sub_dt_s, b._p, b.diverged, self._target,
                             sp.size_m, sp.d_safe_m, self._cos_flip, self.target_radius_m, sp.obstacle_min_m,
                             sp.obstacle_max_m, self._flags, self._dist, self._pairs, self._v_cmd)
