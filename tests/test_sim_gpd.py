@@ -43,6 +43,12 @@ def place(b, pos, quat=None, vel=None, rates=None):
 @pytest.fixture
 def gpd_installed():
     pytest.importorskip("gym_pybullet_drones")
+    from hetnet_uav.sim.backends.gpd import import_gpd
+
+    try:
+        import_gpd()
+    except BackendUnavailable as exc:  # e.g. its own dependencies (scipy, transforms3d) missing
+        pytest.skip(str(exc))
 
 
 def test_missing_package_fails_in_one_line_with_the_install_command(monkeypatch):
