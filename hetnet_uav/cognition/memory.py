@@ -76,6 +76,10 @@ class FewShotMemory:
         self.valid[idx, slot] = True
         self._open_slot[idx] = -1
 
+    def abandon_open(self) -> None:
+        """Forget the experiences still waiting for their outcome (env reset)."""
+        self._open_slot[:] = -1
+
     def retrieve(self, idx: np.ndarray, kin: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """The ``k`` nearest successful experiences of UAVs ``idx`` (R,) to ``kin`` (R, D).
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import dataclasses
 import math
 import threading
 import time
@@ -187,8 +188,7 @@ class CallScheduler:
                     raise
                 except Exception as exc:  # noqa: BLE001 - never crash the run
                     c = Completion(None, f"{type(exc).__name__}: {exc}")
-                t.completion = Completion(c.text, c.error, time.perf_counter() - t.submit_wall_s, c.attempts,
-                                          c.recorded_latency_s, c.recorded_delay_steps)
+                t.completion = dataclasses.replace(c, wall_latency_s=time.perf_counter() - t.submit_wall_s)
             if t.completion is not None and t.completion.recorded_delay_steps is not None:
                 t.due_step = t.request_step + int(t.completion.recorded_delay_steps)  # replay: as recorded
                 self._next_due = min(self._next_due, t.due_step)

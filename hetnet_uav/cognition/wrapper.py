@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+import uuid
 from pathlib import Path
 from typing import Any, Optional
 
@@ -87,6 +88,8 @@ class CognitiveSwarmEnv:
                        "discarded": 0, "edge_applied": 0, "haps_applied": 0}
         self.cognition_wall_s = 0.0  # wall time spent in this wrapper outside env.step
         self._flushed_count = 0
+        self.session = uuid.uuid4().hex[:8]  # tells apart wrappers appending to one transcript (train, eval)
+        self._resets = 0
         self._closed = False
 
     def _scheduler(self, backend, latency_s: float, bcfg) -> CallScheduler:
@@ -130,7 +133,8 @@ class CognitiveSwarmEnv:
         for arr in (self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n,
                     self._int_reward, self._int_alpha, self._int_steps, self._int_crash, self._have_interval):
             arr[...] = 0
-        self.edge.memory._open_slot[:] = -1
+        self.edge.memory.abandon_open()
+        self._resets += 1
         self._haps_reward_sum, self._haps_reward_n = 0.0, 0
         self.haps_macro_reward = math.nan
         self.haps_directives = np.zeros(int(self.env.num_zones), dtype=np.int64)
@@ -300,7 +304,7 @@ class CognitiveSwarmEnv:
         status = outcome if outcome is not None else r.status
         applied = r.status == "apply"
         rec = {
-            "tier": req.tier, "caller": req.caller,
+            "session": self.session, "reset": self._resets, "tier": req.tier, "caller": req.caller,
             "caller_name": "HAPS" if req.caller < 0 else f"UAV-{req.caller}",
             "sim_time_s": round(float(req.sim_time_s), 9), "request_step": t.request_step,
             "resolved_step": r.step, "applied_step": r.step if applied else None,
