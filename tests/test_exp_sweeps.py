@@ -70,7 +70,9 @@ def test_joblib_sweep_with_a_failed_job_draws_the_rest(tmp_path):
                           timeout=240)
     assert proc.returncode != 0  # Hydra reports the failed jobs after the batch has run
     jobs = _job_dirs(sweep)
-    assert len(jobs) == 4  # all four jobs ran, in the sweep's own directory
+    assert len(jobs) == 4  # all four jobs ran, in the sweep's own directory, with short names
+    assert [j.name for j in jobs] == ["0_ddqn_M20_B4_s0", "1_ddqn_M20_B4_s1", "2_hier_llm_M20_B4_s0",
+                                      "3_hier_llm_M20_B4_s1"]
     assert (sweep / "multirun.yaml").is_file()
     runs = load_runs(sweep)
     assert sorted((r.method, r.seed, r.status) for r in runs.runs) == [

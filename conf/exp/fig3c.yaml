@@ -10,6 +10,8 @@ scenario:
 hydra:
   sweep:
     dir: multirun/fig3c/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    # short job directory names: override_dirname can pass the 255-character file-name limit
+    subdir: ${hydra.job.num}_${method.name}_M${scenario.num_uavs}_B${scenario.num_tbs}_s${seed}
   sweeper:
     params:
       method: ddqn,envelope,hier_llm
