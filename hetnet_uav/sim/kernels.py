@@ -90,18 +90,25 @@ def _dyn_kernel(pos, quat, vel, rates, rpm, n_sub, h, p, diverged):  # pragma: n
             wx += h * (tx - cx) / ixx
             wy += h * (ty - cy) / iyy
             wz += h * (tz - cz) / izz
-            # q <- q * [sin(|w|h/2) w/|w|, cos(|w|h/2)]
-            wn = math.sqrt(wx * wx + wy * wy + wz * wz)
-            if wn > 1e-12:
-                half = 0.5 * wn * h
-                s = math.sin(half) / wn
-                ex, ey, ez, ew = wx * s, wy * s, wz * s, math.cos(half)
+            # q <- q * [sin(|w|h/2) w/|w|, cos(|w|h/2)]; for |w|h/2 < 0.1 rad by Taylor series
+            # (truncation < 3e-11, below the float64 agreement with the numpy form)
+            w2 = wx * wx + wy * wy + wz * wz
+            if w2 > 1e-24:
+                t2 = 0.25 * w2 * h * h  # (|w| h / 2)^2
+                if t2 < 0.01:
+                    s = 0.5 * h * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0))
+                    cw = 1.0 - 0.5 * t2 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0))
+                else:
+                    wn = math.sqrt(w2)
+                    s = math.sin(0.5 * wn * h) / wn
+                    cw = math.cos(0.5 * wn * h)
+                ex, ey, ez, ew = wx * s, wy * s, wz * s, cw
                 nx = qw * ex + qx * ew + qy * ez - qz * ey
                 ny = qw * ey - qx * ez + qy * ew + qz * ex
                 nz = qw * ez + qx * ey - qy * ex + qz * ew
                 nw = qw * ew - qx * ex - qy * ey - qz * ez
-                qn = math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
-                qx, qy, qz, qw = nx / qn, ny / qn, nz / qn, nw / qn
+                qi = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
+                qx, qy, qz, qw = nx * qi, ny * qi, nz * qi, nw * qi
         finite = (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz) and math.isfinite(vx)
                   and math.isfinite(vy) and math.isfinite(vz) and math.isfinite(wx) and math.isfinite(wy)
                   and math.isfinite(wz) and math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz)
