@@ -66,19 +66,42 @@ class FakeSwarmEnv:
         episodes = [{"uav": int(u), "alpha_1": 0.0, "alpha_2": 0.0, "alpha_3": 0.0} for u in ended]
         if ended:
             self.weights[ended] = self.default_alpha
-        info = {"scalar_reward": scalar, "alpha": alpha, "crash": term.copy(), "haps_reward": 1.0,
-                "episodes": episodes}
-        return np.zeros((self.num_uavs, 4), dtype=np.float32), r, term, np.zeros(self.num_uavs, dtype=bool), info
+        info = {
+            "scalar_reward": scalar,
+            "alpha": alpha,
+            "crash": term.copy(),
+            "haps_reward": 1.0,
+            "episodes": episodes,
+        }
+        return (
+            np.zeros((self.num_uavs, 4), dtype=np.float32),
+            r,
+            term,
+            np.zeros(self.num_uavs, dtype=bool),
+            info,
+        )
 
     def snapshot(self):
-        return {"pos_m": self.pos_m.copy(), "vel_mps": self.vel_mps.copy(), "target_m": self.target_m.copy(),
-                "dist_to_target_m": np.linalg.norm(self.target_m - self.pos_m, axis=1),
-                "wr_mbps": self.wr_mbps.copy(), "serving": self.serving.copy(), "node_names": list(self.node_names)}
+        return {
+            "pos_m": self.pos_m.copy(),
+            "vel_mps": self.vel_mps.copy(),
+            "target_m": self.target_m.copy(),
+            "dist_to_target_m": np.linalg.norm(self.target_m - self.pos_m, axis=1),
+            "wr_mbps": self.wr_mbps.copy(),
+            "serving": self.serving.copy(),
+            "node_names": list(self.node_names),
+        }
 
     def meta_observation(self):
-        return {"node_names": list(self.node_names), "load": self.load.copy(), "quota": self.quota.copy(),
-                "haps_backhaul_bps": 10e6, "haps_capacity_bps": 100e6, "uavs_per_zone": self.zone_counts.copy(),
-                "zone_tbs": np.arange(self.num_zones)}
+        return {
+            "node_names": list(self.node_names),
+            "load": self.load.copy(),
+            "quota": self.quota.copy(),
+            "haps_backhaul_bps": 10e6,
+            "haps_capacity_bps": 100e6,
+            "uavs_per_zone": self.zone_counts.copy(),
+            "zone_tbs": np.arange(self.num_zones),
+        }
 
     def apply_haps_directive(self, directives):
         self.directives_log.append((self.step_count, [int(d) for d in directives]))

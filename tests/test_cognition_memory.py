@@ -12,8 +12,9 @@ from cognition_helpers import FakeSwarmEnv, ScriptedBackend, cfg_for
 def _sem_env(n=5):
     env = FakeSwarmEnv(num_uavs=n)
     # UAV 0 and 1 4 m apart (Critical), UAV 2 12 m from UAV 1... keep others far
-    env.pos_m = np.array([[100.0, 100, 100], [104.0, 100, 100], [300.0, 300, 100], [312.0, 300, 100],
-                          [700.0, 700, 100]])[:n]
+    env.pos_m = np.array(
+        [[100.0, 100, 100], [104.0, 100, 100], [300.0, 300, 100], [312.0, 300, 100], [700.0, 700, 100]]
+    )[:n]
     env.target_m = env.pos_m + np.array([500.0, 0, 0])
     env.wr_mbps = np.array([30.0, 30.0, 30.0, 30.0, -4.0])[:n]
     return env
@@ -79,8 +80,13 @@ def test_memory_records_interval_outcome_and_mean_weights_in_a_run():
     cfg = cfg_for("cognition.trigger=always", num_uavs=1)
     env = FakeSwarmEnv(num_uavs=1)
     env.reward_vec[:] = [1.0, 2.0, -3.0]
-    w = CognitiveSwarmEnv(env, cfg, None, edge_backend=ScriptedBackend(lambda r: "[1, 0, 0]"),
-                          haps_backend=ScriptedBackend(lambda r: "Z1: Idle\nZ2: Idle"))
+    w = CognitiveSwarmEnv(
+        env,
+        cfg,
+        None,
+        edge_backend=ScriptedBackend(lambda r: "[1, 0, 0]"),
+        haps_backend=ScriptedBackend(lambda r: "Z1: Idle\nZ2: Idle"),
+    )
     w.reset()
     for _ in range(20):
         w.step(np.zeros(1, dtype=int))

@@ -11,7 +11,7 @@ from hetnet_uav.cognition.parsing import parse_weights
 from hetnet_uav.cognition.scheduler import BackgroundLoop, CallScheduler
 from hetnet_uav.cognition.testing_server import FakeChatServer, Reply
 from hetnet_uav.cognition.wrapper import CognitiveSwarmEnv
-from cognition_helpers import FakeSwarmEnv, ScriptedBackend, cfg_for
+from cognition_helpers import FakeSwarmEnv, cfg_for
 
 
 @pytest.fixture
@@ -22,8 +22,14 @@ def loop():
 
 
 def _backend(server, **kw):
-    opts = dict(model="Qwen/Qwen3.5-9B", base_url=server.base_url, timeout_s=5.0, max_retries=2,
-                retry_backoff_s=0.01, max_concurrency=32)
+    opts = dict(
+        model="Qwen/Qwen3.5-9B",
+        base_url=server.base_url,
+        timeout_s=5.0,
+        max_retries=2,
+        retry_backoff_s=0.01,
+        max_concurrency=32,
+    )
     opts.update(kw)
     return OpenAIBackend(**opts)
 
@@ -36,15 +42,24 @@ def _ask(loop, backend, prompts):
 def test_correct_answers_and_request_shape(loop, monkeypatch):
     monkeypatch.setenv("HETNET_TEST_KEY", "sk-test-123")
     with FakeChatServer(lambda req, i: Reply("[0.2, 0.1, 0.7]")) as server:
-        b = _backend(server, api_key_env="HETNET_TEST_KEY", temperature=0.3, max_tokens=16,
-                     system_prompt="You are terse.", extra_body={"chat_template_kwargs": {"enable_thinking": False}})
+        b = _backend(
+            server,
+            api_key_env="HETNET_TEST_KEY",
+            temperature=0.3,
+            max_tokens=16,
+            system_prompt="You are terse.",
+            extra_body={"chat_template_kwargs": {"enable_thinking": False}},
+        )
         (c,) = _ask(loop, b, ["hello"])
         loop.submit(b.aclose()).result(5)
     assert c.error is None and c.text == "[0.2, 0.1, 0.7]" and c.attempts == 1
     np.testing.assert_allclose(parse_weights(c.text).weights, [0.2, 0.1, 0.7])
     req = server.requests[0]
     assert req["model"] == "Qwen/Qwen3.5-9B" and req["temperature"] == 0.3 and req["max_tokens"] == 16
-    assert req["messages"] == [{"role": "system", "content": "You are terse."}, {"role": "user", "content": "hello"}]
+    assert req["messages"] == [
+        {"role": "system", "content": "You are terse."},
+        {"role": "user", "content": "hello"},
+    ]
     assert req["chat_template_kwargs"] == {"enable_thinking": False}  # extra_body merged into the JSON body
     assert server.authorization[0] == "Bearer sk-test-123"
     assert "response_format" not in req
@@ -167,9 +182,16 @@ def test_run_completes_with_every_failure_kind(tmp_path):
         return Reply("[0.6, 0.2, 0.2]")
 
     with FakeChatServer(responder) as server:
-        cfg = cfg_for("cognition.trigger=always", "llm=openai", f"llm.edge.base_url={server.base_url}",
-                      f"llm.haps.base_url={server.base_url}", "llm.edge.timeout_s=0.5", "llm.edge.max_retries=1",
-                      "llm.edge.retry_backoff_s=0.01", num_uavs=7)
+        cfg = cfg_for(
+            "cognition.trigger=always",
+            "llm=openai",
+            f"llm.edge.base_url={server.base_url}",
+            f"llm.haps.base_url={server.base_url}",
+            "llm.edge.timeout_s=0.5",
+            "llm.edge.max_retries=1",
+            "llm.edge.retry_backoff_s=0.01",
+            num_uavs=7,
+        )
         env = FakeSwarmEnv(num_uavs=7)
         FakeRouting.install(env)
         w = CognitiveSwarmEnv(env, cfg, tmp_path)
@@ -189,7 +211,9 @@ def test_run_completes_with_every_failure_kind(tmp_path):
     assert len(edge) == 21 and len([r for r in recs if r["tier"] == "haps"]) == 1
     by_caller = {u: [r for r in edge if r["caller"] == u] for u in range(7)}
     assert all(not r["failure"] and r["outcome"] == "ok" for r in by_caller[0] + by_caller[6])
-    assert all(r["applied_step"] == r["request_step"] + 12 and r["wall_latency_s"] >= 0.15 for r in by_caller[6])
+    assert all(
+        r["applied_step"] == r["request_step"] + 12 and r["wall_latency_s"] >= 0.15 for r in by_caller[6]
+    )
     assert all(r["failure"] for u in range(1, 6) for r in by_caller[u])
     assert all(r["outcome"] == "no_list" for r in by_caller[4])  # free text: parse failure
     assert all(r["outcome"] == "error" and "RateLimitError" in r["error"] for r in by_caller[1])

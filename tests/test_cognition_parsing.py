@@ -51,7 +51,9 @@ def test_malformed_answers_keep_last_valid_weights_in_a_run():
     backend = ScriptedBackend(lambda req: next(it))
     cfg = cfg_for("cognition.trigger=always", num_uavs=1)
     env = FakeSwarmEnv(num_uavs=1)
-    w = CognitiveSwarmEnv(env, cfg, None, edge_backend=backend, haps_backend=ScriptedBackend(lambda r: "Z1: Idle"))
+    w = CognitiveSwarmEnv(
+        env, cfg, None, edge_backend=backend, haps_backend=ScriptedBackend(lambda r: "Z1: Idle")
+    )
     w.reset()
     expected_w = np.array([1 / 3, 1 / 3, 1 / 3])
     failures = 0
@@ -63,7 +65,9 @@ def test_malformed_answers_keep_last_valid_weights_in_a_run():
             expected_w = np.asarray(exp) / np.sum(exp)
         else:
             failures += 1
-        np.testing.assert_allclose(env.weights[0], expected_w, atol=1e-12, err_msg=f"case {k}: {CASES[k][0]!r}")
+        np.testing.assert_allclose(
+            env.weights[0], expected_w, atol=1e-12, err_msg=f"case {k}: {CASES[k][0]!r}"
+        )
     assert w.totals["edge_failures"] == failures
     recs = [r for r in w.transcript.records if r["tier"] == "edge"]
     assert len(recs) == len(CASES)
@@ -71,25 +75,28 @@ def test_malformed_answers_keep_last_valid_weights_in_a_run():
     w.close()
 
 
-@pytest.mark.parametrize("answer, expected", [
-    ("Z1: Offload\nZ2: Idle", [1, 0]),
-    ("  Z1: Recall \n\nZ2: Offload\n", [2, 1]),
-    ("<think>hmm</think>Z1: Idle\nZ2: Recall", [0, 2]),
-    ('{"Z1": "Offload", "Z2": "Recall"}', [1, 2]),
-    ('{"directives": {"Z1": "Idle", "Z2": "Idle"}}', [0, 0]),
-    ("Z1: Offload", None),  # a zone missing
-    ("Z1: Offload\nZ2: Idle\nZ3: Idle", None),  # extra zone
-    ("Z2: Idle\nZ1: Offload", None),  # out of order
-    ("Z1: offload\nZ2: Idle", None),  # case-sensitive
-    ("Z1: Offload, Z2: Idle", None),
-    ("Z1: Offload\nZ2: Idle because it is calm", None),
-    ("**Z1**: Offload\nZ2: Idle", None),
-    ('{"Z1": "Offload"}', None),
-    ('{"Z1": "Offload", "Z2": "Sleep"}', None),
-    ("{not json", None),
-    ("", None),
-    (None, None),
-])
+@pytest.mark.parametrize(
+    "answer, expected",
+    [
+        ("Z1: Offload\nZ2: Idle", [1, 0]),
+        ("  Z1: Recall \n\nZ2: Offload\n", [2, 1]),
+        ("<think>hmm</think>Z1: Idle\nZ2: Recall", [0, 2]),
+        ('{"Z1": "Offload", "Z2": "Recall"}', [1, 2]),
+        ('{"directives": {"Z1": "Idle", "Z2": "Idle"}}', [0, 0]),
+        ("Z1: Offload", None),  # a zone missing
+        ("Z1: Offload\nZ2: Idle\nZ3: Idle", None),  # extra zone
+        ("Z2: Idle\nZ1: Offload", None),  # out of order
+        ("Z1: offload\nZ2: Idle", None),  # case-sensitive
+        ("Z1: Offload, Z2: Idle", None),
+        ("Z1: Offload\nZ2: Idle because it is calm", None),
+        ("**Z1**: Offload\nZ2: Idle", None),
+        ('{"Z1": "Offload"}', None),
+        ('{"Z1": "Offload", "Z2": "Sleep"}', None),
+        ("{not json", None),
+        ("", None),
+        (None, None),
+    ],
+)
 def test_parse_directives_strict(answer, expected):
     p = parse_directives(answer, 2)
     if expected is None:
@@ -102,8 +109,13 @@ def test_haps_failure_falls_back_to_idle_and_is_counted():
     answers = iter(["Z1: Offload\nZ2: Recall", "garbage", "Z1: Recall\nZ2: Idle"])
     cfg = cfg_for(num_uavs=2)
     env = FakeSwarmEnv(num_uavs=2)
-    w = CognitiveSwarmEnv(env, cfg, None, edge_backend=ScriptedBackend(lambda r: "[1, 0, 0]"),
-                          haps_backend=ScriptedBackend(lambda r: next(answers)))
+    w = CognitiveSwarmEnv(
+        env,
+        cfg,
+        None,
+        edge_backend=ScriptedBackend(lambda r: "[1, 0, 0]"),
+        haps_backend=ScriptedBackend(lambda r: next(answers)),
+    )
     w.reset()
     for _ in range(299):  # HAPS ticks at steps 0, 100, 200 -> applied at 51, 151, 251
         w.step(np.zeros(2, dtype=int))

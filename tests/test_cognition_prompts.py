@@ -5,14 +5,33 @@ import pytest
 
 from hetnet_uav.cognition.backends.rule import RuleEdgeBackend, RuleHapsBackend
 from hetnet_uav.cognition.edge_agent import EdgeAgents
-from hetnet_uav.cognition.prompts import build_edge_prompt, build_haps_prompt, edge_current_state, edge_example
-from hetnet_uav.cognition.semantics import (APPROACHING, CRITICAL, DEGRADED, FAR, HANDOVER, NEAR, SAFE, STABLE,
-                                            WARNING, SemanticThresholds, link_state, nearest_neighbours,
-                                            neighbour_zone, target_state)
+from hetnet_uav.cognition.prompts import (
+    build_edge_prompt,
+    build_haps_prompt,
+    edge_current_state,
+    edge_example,
+)
+from hetnet_uav.cognition.semantics import (
+    APPROACHING,
+    CRITICAL,
+    DEGRADED,
+    FAR,
+    HANDOVER,
+    NEAR,
+    SAFE,
+    STABLE,
+    WARNING,
+    SemanticThresholds,
+    link_state,
+    nearest_neighbours,
+    neighbour_zone,
+    target_state,
+)
 from cognition_helpers import FakeSwarmEnv, cfg_for
 
-TH = SemanticThresholds(d_safe_m=5.0, warning_factor=3.0, wr_stable_mbps=20.0, target_near_m=50.0,
-                        target_far_m=200.0)
+TH = SemanticThresholds(
+    d_safe_m=5.0, warning_factor=3.0, wr_stable_mbps=20.0, target_near_m=50.0, target_far_m=200.0
+)
 
 PAPER_BOX = (
     "[Role]: You are an autonomous UAV edge-agent navigating a 3D corridor. Your task is to dynamically tune "
@@ -20,7 +39,8 @@ PAPER_BOX = (
     "Safety.\n"
     "[Current State]: Distance to target is Approaching. Neighbor UAV-3 is in the Warning zone (7.2m). "
     "Network link to TBS-2 is Stable.\n"
-    "[Historical Example]: When Neighbor was Warning and Link was Stable, optimal weights were (0.2, 0.1, 0.7) "
+    "[Historical Example]: When Neighbor was Warning and Link was Stable, optimal weights were "
+    "(0.2, 0.1, 0.7) "
     "to heavily prioritize collision avoidance over forward transit.\n"
     "[Task]: Based on the current state, output the updated scalarization weights in the exact format "
     "[w1, w2, w3]. Do not output conversational text or explanations."
@@ -47,8 +67,14 @@ def test_nearest_neighbour_respects_sensing_range():
 
 def test_golden_prompt_reproduces_the_paper_box():
     # crafted state: target 120 m away (Approaching), UAV-3 at 7.2 m (Warning), on TBS-2 with 35 Mbps
-    state = edge_current_state(APPROACHING, 3, int(neighbour_zone(np.array([7.2]), TH)[0]), 7.2, "TBS-2",
-                               int(link_state(np.array([35.0]), TH)[0]))
+    state = edge_current_state(
+        APPROACHING,
+        3,
+        int(neighbour_zone(np.array([7.2]), TH)[0]),
+        7.2,
+        "TBS-2",
+        int(link_state(np.array([35.0]), TH)[0]),
+    )
     prompt = build_edge_prompt(state, [edge_example(WARNING, STABLE, (0.2, 0.1, 0.7))])
     assert prompt == PAPER_BOX
 
@@ -65,7 +91,9 @@ def test_golden_prompt_from_an_env_snapshot_and_memory():
     snap = env.snapshot()
     # one past successful experience of UAV 0 in the same situation with weights (0.2, 0.1, 0.7)
     kin = agents.kinematic_state(snap)
-    agents.memory.open(np.array([0]), kin[:1], np.array([WARNING]), np.array([STABLE]), np.array([APPROACHING]))
+    agents.memory.open(
+        np.array([0]), kin[:1], np.array([WARNING]), np.array([STABLE]), np.array([APPROACHING])
+    )
     agents.memory.close(np.array([0]), np.array([5.0]), np.array([False]), np.array([[0.2, 0.1, 0.7]]), -10.0)
     tick = agents.tick(snap, np.zeros(4), np.zeros(4, dtype=bool), np.zeros(4, dtype=bool))
     assert 0 in tick.idx.tolist()  # Warning neighbour triggers reflection
@@ -76,8 +104,9 @@ def test_rule_edge_mapping_reads_the_prompt():
     rule = RuleEdgeBackend(example_blend=0.5)
 
     def ask(target, nid, zone, link, examples=()):
-        p = build_edge_prompt(edge_current_state(target, nid, zone, 9.0, "TBS-1", link),
-                              [edge_example(*e) for e in examples])
+        p = build_edge_prompt(
+            edge_current_state(target, nid, zone, 9.0, "TBS-1", link), [edge_example(*e) for e in examples]
+        )
         return rule.answer(p)
 
     assert ask(APPROACHING, 3, CRITICAL, STABLE) == "[0.1, 0.1, 0.8]"
@@ -87,7 +116,11 @@ def test_rule_edge_mapping_reads_the_prompt():
     assert ask(NEAR, -1, SAFE, STABLE) == "[0.5, 0.3, 0.2]"
     assert ask(FAR, -1, SAFE, STABLE) == "[0.7, 0.1, 0.2]"
     # matching examples (Warning, Stable) average to (0.4, 0.1, 0.5); 0.5 blend with (0.2, 0.1, 0.7)
-    ex = [(WARNING, STABLE, (0.3, 0.1, 0.6)), (WARNING, STABLE, (0.5, 0.1, 0.4)), (SAFE, STABLE, (1.0, 0.0, 0.0))]
+    ex = [
+        (WARNING, STABLE, (0.3, 0.1, 0.6)),
+        (WARNING, STABLE, (0.5, 0.1, 0.4)),
+        (SAFE, STABLE, (1.0, 0.0, 0.0)),
+    ]
     expected = 0.5 * np.array([0.2, 0.1, 0.7]) + 0.5 * np.array([0.4, 0.1, 0.5])
     got = np.array([float(x) for x in ask(FAR, 3, WARNING, STABLE, ex).strip("[]").split(",")])
     np.testing.assert_allclose(got, expected, atol=0.005)
@@ -95,8 +128,15 @@ def test_rule_edge_mapping_reads_the_prompt():
 
 
 def test_haps_prompt_and_rule_thresholds():
-    prompt = build_haps_prompt(["TBS-1", "TBS-2", "TBS-3", "HAPS"], [5, 4, 1, 2], [5, 5, 5, 5], 42e6, 100e6,
-                               [5, 4, 1, 0], [0, 1, 2, -1])
+    prompt = build_haps_prompt(
+        ["TBS-1", "TBS-2", "TBS-3", "HAPS"],
+        [5, 4, 1, 2],
+        [5, 5, 5, 5],
+        42e6,
+        100e6,
+        [5, 4, 1, 0],
+        [0, 1, 2, -1],
+    )
     assert "TBS-1 5/5, TBS-2 4/5, TBS-3 1/5, HAPS 2/5" in prompt
     assert "HAPS backhaul in use: 42.0 of 100.0 Mbps" in prompt
     assert "Z1 (home TBS-1) 5, Z2 (home TBS-2) 4, Z3 (home TBS-3) 1, Z4 (no TBS) 0" in prompt
@@ -112,9 +152,12 @@ def test_haps_prompt_and_rule_thresholds():
     assert rule.answer(p3) == "Z1: Idle"
 
 
-@pytest.mark.parametrize("w, text", [((0.2, 0.1, 0.7), "(0.2, 0.1, 0.7) to heavily prioritize collision avoidance "
-                                                       "over forward transit"),
-                                     ((0.45, 0.35, 0.2), "(0.45, 0.35, 0.2) to prioritize forward transit over "
-                                                         "network reliability")])
+@pytest.mark.parametrize(
+    "w, text",
+    [
+        ((0.2, 0.1, 0.7), "(0.2, 0.1, 0.7) to heavily prioritize collision avoidance over forward transit"),
+        ((0.45, 0.35, 0.2), "(0.45, 0.35, 0.2) to prioritize forward transit over network reliability"),
+    ],
+)
 def test_example_rationale(w, text):
     assert text in edge_example(SAFE, STABLE, w)

@@ -51,8 +51,13 @@ def _trajectory(w, env, steps):
 def test_replay_reproduces_recorded_alpha_trajectory_exactly(tmp_path):
     rec_dir, rep_dir = tmp_path / "rec", tmp_path / "rep"
     with FakeChatServer(_varied_responder, latency_s=0.005) as server:
-        cfg = cfg_for("llm=openai", f"llm.edge.base_url={server.base_url}", f"llm.haps.base_url={server.base_url}",
-                      "llm.edge.max_retries=0", num_uavs=4)
+        cfg = cfg_for(
+            "llm=openai",
+            f"llm.edge.base_url={server.base_url}",
+            f"llm.haps.base_url={server.base_url}",
+            "llm.edge.max_retries=0",
+            num_uavs=4,
+        )
         env = _moving_env()
         w = CognitiveSwarmEnv(env, cfg, rec_dir)
         recorded, rec_dirs = _trajectory(w, env, 230)
@@ -80,9 +85,22 @@ def _write(path, records):
 
 def test_missing_prompt_error_or_fallback(tmp_path):
     path = tmp_path / "t.jsonl"
-    _write(path, [{"tier": "edge", "caller": 0, "sim_time_s": 1.0, "prompt": "known",
-                   "prompt_sha256": prompt_hash("known"), "answer": "[1, 0, 0]", "request_step": 20,
-                   "resolved_step": 32, "applied_step": 32}])
+    _write(
+        path,
+        [
+            {
+                "tier": "edge",
+                "caller": 0,
+                "sim_time_s": 1.0,
+                "prompt": "known",
+                "prompt_sha256": prompt_hash("known"),
+                "answer": "[1, 0, 0]",
+                "request_step": 20,
+                "resolved_step": 32,
+                "applied_step": 32,
+            }
+        ],
+    )
     b = ReplayBackend(path, "edge", on_missing="error")
     c = b.complete(Request("edge", 0, "known", 1.0))
     assert c.text == "[1, 0, 0]" and c.recorded_delay_steps == 12
@@ -102,8 +120,14 @@ def test_replay_miss_in_a_run_raises_clearly_or_counts(tmp_path):
     with pytest.raises(ReplayMissError):
         w.reset()  # the tick at t = 0 asks
     w.close()
-    cfg = cfg_for("llm=replay", f"llm.edge.transcript={path}", "llm.edge.on_missing=fallback",
-                  "llm.haps.on_missing=fallback", "cognition.trigger=always", num_uavs=2)
+    cfg = cfg_for(
+        "llm=replay",
+        f"llm.edge.transcript={path}",
+        "llm.edge.on_missing=fallback",
+        "llm.haps.on_missing=fallback",
+        "cognition.trigger=always",
+        num_uavs=2,
+    )
     w = CognitiveSwarmEnv(FakeSwarmEnv(num_uavs=2), cfg, None)
     w.reset()
     for _ in range(40):

@@ -64,8 +64,13 @@ def test_new_weights_govern_the_transition_starting_at_k_plus_12():
     env = FakeSwarmEnv(num_uavs=1)
     env.reward_vec[:] = [1.0, 0.0, 0.0]
     scalars = []
-    w = CognitiveSwarmEnv(env, cfg, None, edge_backend=ScriptedBackend(lambda r: "[1, 0, 0]"),
-                          haps_backend=ScriptedBackend(lambda r: "Z1: Idle\nZ2: Idle"))
+    w = CognitiveSwarmEnv(
+        env,
+        cfg,
+        None,
+        edge_backend=ScriptedBackend(lambda r: "[1, 0, 0]"),
+        haps_backend=ScriptedBackend(lambda r: "Z1: Idle\nZ2: Idle"),
+    )
     w.reset()
     for _ in range(14):
         scalars.append(float(w.step(np.zeros(1, dtype=int))[4]["scalar_reward"][0]))
@@ -90,8 +95,13 @@ def test_haps_directive_takes_effect_at_exactly_k_plus_51():
 def test_haps_macro_reward_logged_every_macro_step():
     cfg = cfg_for(num_uavs=2)
     env = FakeSwarmEnv(num_uavs=2)
-    w = CognitiveSwarmEnv(env, cfg, None, edge_backend=ScriptedBackend(lambda r: "[1, 1, 1]"),
-                          haps_backend=ScriptedBackend(lambda r: IDLE2))
+    w = CognitiveSwarmEnv(
+        env,
+        cfg,
+        None,
+        edge_backend=ScriptedBackend(lambda r: "[1, 1, 1]"),
+        haps_backend=ScriptedBackend(lambda r: IDLE2),
+    )
     _, info = w.reset()
     assert info["haps_macro_step"] and math.isnan(info["haps_macro_reward"])
     macro = []
@@ -130,8 +140,13 @@ def test_on_late_apply_late_applies_when_back():
 
     cfg = cfg_for("cognition.trigger=always", "cognition.on_late=apply_late", num_uavs=1)
     env = FakeSwarmEnv(num_uavs=1)
-    w = CognitiveSwarmEnv(env, cfg, None, edge_backend=SlowAsyncBackend("[0.1, 0.1, 0.8]", delay_s=0.2),
-                          haps_backend=ScriptedBackend(lambda r: IDLE2))
+    w = CognitiveSwarmEnv(
+        env,
+        cfg,
+        None,
+        edge_backend=SlowAsyncBackend("[0.1, 0.1, 0.8]", delay_s=0.2),
+        haps_backend=ScriptedBackend(lambda r: IDLE2),
+    )
     w.reset()
     for _ in range(12):
         w.step(np.zeros(1, dtype=int))
@@ -147,7 +162,9 @@ def test_on_late_apply_late_applies_when_back():
 def test_measured_latency_is_carried_into_simulated_time():
     cfg = cfg_for("cognition.trigger=always", "cognition.latency_mode=measured", num_uavs=1)
     env = FakeSwarmEnv(num_uavs=1)
-    w = _run(cfg, env, SlowAsyncBackend("[0.1, 0.1, 0.8]", delay_s=0.12), ScriptedBackend(lambda r: IDLE2), 19)
+    w = _run(
+        cfg, env, SlowAsyncBackend("[0.1, 0.1, 0.8]", delay_s=0.12), ScriptedBackend(lambda r: IDLE2), 19
+    )
     rec = [r for r in w.transcript.records if r["tier"] == "edge"][0]
     lat = rec["wall_latency_s"]
     assert lat >= 0.12
@@ -162,8 +179,13 @@ def test_flight_end_discards_pending_call_and_fills_episode_columns():
     cfg = cfg_for("cognition.trigger=always", num_uavs=2)
     env = FakeSwarmEnv(num_uavs=2)
     env.end_at = {5: [1], 45: [0]}  # UAV 1's flight ends before its answer (due at 12)
-    w = CognitiveSwarmEnv(env, cfg, None, edge_backend=ScriptedBackend(lambda r: "[0.5, 0.25, 0.25]"),
-                          haps_backend=ScriptedBackend(lambda r: IDLE2))
+    w = CognitiveSwarmEnv(
+        env,
+        cfg,
+        None,
+        edge_backend=ScriptedBackend(lambda r: "[0.5, 0.25, 0.25]"),
+        haps_backend=ScriptedBackend(lambda r: IDLE2),
+    )
     w.reset()
     episodes, env.weights_log = [], []
     for _ in range(45):

@@ -7,12 +7,19 @@ import pytest
 
 from hetnet_uav.cognition import wrap_env
 from hetnet_uav.cognition.wrapper import CognitiveSwarmEnv
-from cognition_helpers import FakeSwarmEnv, cfg_for
+from cognition_helpers import FakeSwarmEnv
 
 
-@pytest.mark.parametrize("method, edge, haps", [("ddqn", False, False), ("envelope", False, False),
-                                                ("hier_llm", True, True), ("edge_only", True, False),
-                                                ("haps_only", False, True)])
+@pytest.mark.parametrize(
+    "method, edge, haps",
+    [
+        ("ddqn", False, False),
+        ("envelope", False, False),
+        ("hier_llm", True, True),
+        ("edge_only", True, False),
+        ("haps_only", False, True),
+    ],
+)
 def test_wrap_env_per_method(method, edge, haps):
     from hetnet_uav.config import compose
 
@@ -42,8 +49,15 @@ def real_run(tmp_path_factory):
     from hetnet_uav.env.vec import SwarmVecEnv
 
     run_dir = tmp_path_factory.mktemp("run")
-    cfg = compose(["method=hier_llm", "scenario.num_uavs=6", "scenario.t_max_s=3.0",
-                   "cognition.trigger=always", "seed=3"])
+    cfg = compose(
+        [
+            "method=hier_llm",
+            "scenario.num_uavs=6",
+            "scenario.t_max_s=3.0",
+            "cognition.trigger=always",
+            "seed=3",
+        ]
+    )
     env = SwarmEnv(cfg)
     w = wrap_env(env, cfg, run_dir)
     vec = SwarmVecEnv(w)
@@ -59,7 +73,9 @@ def real_run(tmp_path_factory):
         infos_last.append(vec.last_info)
     stats = w.stats()
     vec.close()
-    return dict(run_dir=run_dir, episodes=episodes, infos=infos_last, alphas=np.array(alphas), stats=stats, env=env)
+    return dict(
+        run_dir=run_dir, episodes=episodes, infos=infos_last, alphas=np.array(alphas), stats=stats, env=env
+    )
 
 
 def test_real_env_episode_columns(real_run):

@@ -58,8 +58,12 @@ def _overhead_once(num_uavs: int, steps: int, trigger: str, seed: int) -> dict:
         calls = w.stats()["edge_calls"]
         w.close()
     env_step = (total - cog) / steps
-    return {"cog_us_per_step": cog / steps * 1e6, "env_us_per_step": env_step * 1e6,
-            "percent": 100.0 * cog / max(total - cog, 1e-12), "edge_calls": calls}
+    return {
+        "cog_us_per_step": cog / steps * 1e6,
+        "env_us_per_step": env_step * 1e6,
+        "percent": 100.0 * cog / max(total - cog, 1e-12),
+        "edge_calls": calls,
+    }
 
 
 def sim_speed(num_uavs: int, sim_seconds: float, server_latency_s: float = 0.6, seed: int = 0) -> dict:
@@ -67,8 +71,14 @@ def sim_speed(num_uavs: int, sim_seconds: float, server_latency_s: float = 0.6, 
     from .testing_server import FakeChatServer
 
     with FakeChatServer(latency_s=server_latency_s) as server:
-        over = ["llm=openai", f"llm.edge.base_url={server.base_url}", f"llm.haps.base_url={server.base_url}",
-                "cognition.trigger=always", "llm.edge.timeout_s=30", f"llm.edge.max_concurrency={max(32, num_uavs)}"]
+        over = [
+            "llm=openai",
+            f"llm.edge.base_url={server.base_url}",
+            f"llm.haps.base_url={server.base_url}",
+            "cognition.trigger=always",
+            "llm.edge.timeout_s=30",
+            f"llm.edge.max_concurrency={max(32, num_uavs)}",
+        ]
         env, cfg, wrap_env = _build(num_uavs, over, seed)
         w = wrap_env(env, cfg, None)
         w.reset(seed=seed)
@@ -85,9 +95,14 @@ def sim_speed(num_uavs: int, sim_seconds: float, server_latency_s: float = 0.6, 
         wall = time.perf_counter() - t0
         st = w.stats()
         w.close()
-    return {"sim_s_per_wall_s": steps * env.dt_s / wall, "wall_s": wall, "calls": st["edge_calls"],
-            "failures": st["edge_failures"], "wait_wall_s": st["wait_wall_s"] - wait0,
-            "max_in_flight": server.max_in_flight}
+    return {
+        "sim_s_per_wall_s": steps * env.dt_s / wall,
+        "wall_s": wall,
+        "calls": st["edge_calls"],
+        "failures": st["edge_failures"],
+        "wait_wall_s": st["wait_wall_s"] - wait0,
+        "max_in_flight": server.max_in_flight,
+    }
 
 
 def run(num_uavs=(30,), quick: bool = False, server_latency_s: float = 0.6, **options) -> list[dict]:
@@ -99,17 +114,52 @@ def run(num_uavs=(30,), quick: bool = False, server_latency_s: float = 0.6, **op
     for m in sizes:
         for trig in ("threshold", "always"):
             r = overhead(m, steps, trig)
-            out.append({"bench": f"cognition_overhead_{trig}", "backend": "rule", "num_uavs": m,
-                        "value": r["percent"], "unit": "% of env step"})
-            out.append({"bench": f"cognition_us_per_step_{trig}", "backend": "rule", "num_uavs": m,
-                        "value": r["cog_us_per_step"], "unit": "us/step"})
-            out.append({"bench": f"env_us_per_step_{trig}", "backend": "rule", "num_uavs": m,
-                        "value": r["env_us_per_step"], "unit": "us/step"})
+            out.append(
+                {
+                    "bench": f"cognition_overhead_{trig}",
+                    "backend": "rule",
+                    "num_uavs": m,
+                    "value": r["percent"],
+                    "unit": "% of env step",
+                }
+            )
+            out.append(
+                {
+                    "bench": f"cognition_us_per_step_{trig}",
+                    "backend": "rule",
+                    "num_uavs": m,
+                    "value": r["cog_us_per_step"],
+                    "unit": "us/step",
+                }
+            )
+            out.append(
+                {
+                    "bench": f"env_us_per_step_{trig}",
+                    "backend": "rule",
+                    "num_uavs": m,
+                    "value": r["env_us_per_step"],
+                    "unit": "us/step",
+                }
+            )
         s = sim_speed(m, sim_s, server_latency_s)
-        out.append({"bench": "sim_speed", "backend": "openai", "num_uavs": m, "value": s["sim_s_per_wall_s"],
-                    "unit": f"sim s / wall s (server latency {server_latency_s} s)"})
-        out.append({"bench": "max_in_flight", "backend": "openai", "num_uavs": m, "value": float(s["max_in_flight"]),
-                    "unit": "concurrent requests at the server"})
+        out.append(
+            {
+                "bench": "sim_speed",
+                "backend": "openai",
+                "num_uavs": m,
+                "value": s["sim_s_per_wall_s"],
+                "unit": f"sim s / wall s (server latency {server_latency_s} s)",
+            }
+        )
+        out.append(
+            {
+                "bench": "max_in_flight",
+                "backend": "openai",
+                "num_uavs": m,
+                "value": float(s["max_in_flight"]),
+                "unit": "concurrent requests at the server",
+            }
+        )
     return out
 
 

@@ -59,8 +59,13 @@ class EdgeAgents:
     def kinematic_state(self, snap: dict) -> np.ndarray:
         """(M, 6) retrieval features (see module doc)."""
         pos = np.asarray(snap["pos_m"], dtype=float)
-        return np.concatenate([pos - np.asarray(snap["target_m"], dtype=float),
-                               np.asarray(snap["vel_mps"], dtype=float) * self.t_llm_s], axis=1)
+        return np.concatenate(
+            [
+                pos - np.asarray(snap["target_m"], dtype=float),
+                np.asarray(snap["vel_mps"], dtype=float) * self.t_llm_s,
+            ],
+            axis=1,
+        )
 
     def semantic_state(self, snap: dict) -> SemanticState:
         """L(o) of all UAVs from an env snapshot."""
@@ -78,21 +83,29 @@ class EdgeAgents:
                 nearest = (np.where(ok, ids[:, 0], -1).astype(np.int64), np.where(ok, d, np.inf))
         return discretize(pos, dist, snap["wr_mbps"], snap["serving"], self.th, nearest)
 
-    def triggers(self, sem: SemanticState, interval_reward: np.ndarray, have_interval: np.ndarray) -> np.ndarray:
+    def triggers(
+        self, sem: SemanticState, interval_reward: np.ndarray, have_interval: np.ndarray
+    ) -> np.ndarray:
         """(M,) bool: which UAVs reflect at this tick (see module doc)."""
         if self.trigger_mode == "always":
             return np.ones(self.num_uavs, dtype=bool)
-        low = np.asarray(have_interval, dtype=bool) & (np.asarray(interval_reward, dtype=float) < self.rho_thresh)
+        low = np.asarray(have_interval, dtype=bool) & (
+            np.asarray(interval_reward, dtype=float) < self.rho_thresh
+        )
         near = (sem.neighbour_zone == WARNING) | (sem.neighbour_zone == CRITICAL)
         return low | near | (sem.link_state == HANDOVER)
 
     # ------------------------------------------------------------------ memory
-    def close_interval(self, idx: np.ndarray, outcome: np.ndarray, crashed: np.ndarray, weights: np.ndarray) -> None:
+    def close_interval(
+        self, idx: np.ndarray, outcome: np.ndarray, crashed: np.ndarray, weights: np.ndarray
+    ) -> None:
         """Outcome of the open experiences of UAVs ``idx`` (see ``FewShotMemory.close``)."""
         self.memory.close(idx, outcome, crashed, weights, self.rho_thresh)
 
     # ------------------------------------------------------------------ one tick
-    def tick(self, snap: dict, interval_reward: np.ndarray, have_interval: np.ndarray, busy: np.ndarray) -> EdgeTick:
+    def tick(
+        self, snap: dict, interval_reward: np.ndarray, have_interval: np.ndarray, busy: np.ndarray
+    ) -> EdgeTick:
         """Open this interval's experiences and build the prompts of the reflecting UAVs.
 
         Call :meth:`close_interval` for the interval that just ended first.
@@ -120,8 +133,11 @@ class EdgeAgents:
         prompts = []
         for r in range(idx.size):
             state = edge_current_state(tgt[r], nid[r], nzone[r], ndist[r], names[serv[r]], link[r])
-            examples = [_edge_example(ex_n[r][j], ex_l[r][j], *ex_w[r][j])
-                        for j in range(len(found_l[r])) if found_l[r][j]]
+            examples = [
+                _edge_example(ex_n[r][j], ex_l[r][j], *ex_w[r][j])
+                for j in range(len(found_l[r]))
+                if found_l[r][j]
+            ]
             prompts.append(build_edge_prompt(state, examples))
         return EdgeTick(idx, prompts, sem, trig)
 

@@ -27,8 +27,15 @@ class HapsController:
         counts = np.asarray(meta["uavs_per_zone"])
         if counts.shape[0] != self.num_zones:
             raise ValueError(f"meta_observation has {counts.shape[0]} zones, expected {self.num_zones}")
-        return build_haps_prompt(meta["node_names"], meta["load"], meta["quota"], meta["haps_backhaul_bps"],
-                                 meta["haps_capacity_bps"], counts, meta.get("zone_tbs"))
+        return build_haps_prompt(
+            meta["node_names"],
+            meta["load"],
+            meta["quota"],
+            meta["haps_backhaul_bps"],
+            meta["haps_capacity_bps"],
+            counts,
+            meta.get("zone_tbs"),
+        )
 
     def parse(self, answer) -> ParsedDirectives:
         return parse_directives(answer, self.num_zones)

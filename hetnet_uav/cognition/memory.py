@@ -5,8 +5,9 @@ following reflection interval). It is written in two halves: :meth:`FewShotMemor
 at a reflection tick (kinematic and semantic state), :meth:`FewShotMemory.close` at the
 next tick or when the flight ends (weights used = the time-average of α over the interval,
 since an answer lands t_edge into it; outcome = the UAV's scalarized reward summed over the
-interval; whether it crashed). An experience is *successful* when the UAV did not crash during the interval and
-its outcome is at least rho_thresh (it would not have triggered a reflection itself).
+interval; whether it crashed). An experience is *successful* when the UAV did not crash
+during the interval and its outcome is at least rho_thresh (it would not have triggered a
+reflection itself).
 
 Retrieval: the K successful experiences nearest in Euclidean distance to the current
 kinematic state, nearest first. All operations are vectorized over UAVs.
@@ -41,8 +42,14 @@ class FewShotMemory:
         self.count = np.zeros(m, dtype=np.int64)  # experiences ever opened
         self._open_slot = np.full(m, -1, dtype=np.int64)  # slot awaiting its outcome
 
-    def open(self, idx: np.ndarray, kin: np.ndarray, neighbour_zone: np.ndarray, link_state: np.ndarray,
-             target_state: np.ndarray) -> None:
+    def open(
+        self,
+        idx: np.ndarray,
+        kin: np.ndarray,
+        neighbour_zone: np.ndarray,
+        link_state: np.ndarray,
+        target_state: np.ndarray,
+    ) -> None:
         """Start experiences for UAVs ``idx`` (k,): kinematic state (k, D), semantic codes (k,)."""
         idx = np.asarray(idx, dtype=np.int64)
         if idx.size == 0:
@@ -58,8 +65,14 @@ class FewShotMemory:
         self._open_slot[idx] = slot
         self.count[idx] += 1
 
-    def close(self, idx: np.ndarray, outcome: np.ndarray, crashed: np.ndarray, weights: np.ndarray,
-              rho_thresh: float) -> None:
+    def close(
+        self,
+        idx: np.ndarray,
+        outcome: np.ndarray,
+        crashed: np.ndarray,
+        weights: np.ndarray,
+        rho_thresh: float,
+    ) -> None:
         """Finish the open experiences of UAVs ``idx`` (k,): ``outcome`` (k,) interval reward,
         ``crashed`` (k,) crash during the interval, ``weights`` (k, 3) α used. UAVs without an
         open experience are skipped."""

@@ -136,15 +136,41 @@ def _parse_directive_json(body: str, num_zones: int) -> ParsedDirectives:
 
 def edge_json_schema() -> dict:
     """``response_format`` for structured edge output: ``{"weights": [w1, w2, w3]}``."""
-    return {"type": "json_schema", "json_schema": {"name": "reward_weights", "strict": True, "schema": {
-        "type": "object", "additionalProperties": False, "required": ["weights"],
-        "properties": {"weights": {"type": "array", "items": {"type": "number", "minimum": 0},
-                                   "minItems": 3, "maxItems": 3}}}}}
+    return {
+        "type": "json_schema",
+        "json_schema": {
+            "name": "reward_weights",
+            "strict": True,
+            "schema": {
+                "type": "object",
+                "additionalProperties": False,
+                "required": ["weights"],
+                "properties": {
+                    "weights": {
+                        "type": "array",
+                        "items": {"type": "number", "minimum": 0},
+                        "minItems": 3,
+                        "maxItems": 3,
+                    }
+                },
+            },
+        },
+    }
 
 
 def haps_json_schema(num_zones: int) -> dict:
     """``response_format`` for structured HAPS output: ``{"Z1": "Idle", ...}``."""
     keys = [f"Z{k + 1}" for k in range(num_zones)]
-    return {"type": "json_schema", "json_schema": {"name": "haps_directives", "strict": True, "schema": {
-        "type": "object", "additionalProperties": False, "required": keys,
-        "properties": {k: {"type": "string", "enum": list(DIRECTIVES)} for k in keys}}}}
+    return {
+        "type": "json_schema",
+        "json_schema": {
+            "name": "haps_directives",
+            "strict": True,
+            "schema": {
+                "type": "object",
+                "additionalProperties": False,
+                "required": keys,
+                "properties": {k: {"type": "string", "enum": list(DIRECTIVES)} for k in keys},
+            },
+        },
+    }

@@ -18,11 +18,15 @@ import numpy as np
 
 from .semantics import LINK_STATES, NEIGHBOUR_ZONES, TARGET_STATES
 
-EDGE_ROLE = ("[Role]: You are an autonomous UAV edge-agent navigating a 3D corridor. Your task is to "
-             "dynamically tune the multi-objective DRL reward weights (α1, α2, α3) for Transit Efficiency, "
-             "Network Reliability, and Safety.")
-EDGE_TASK = ("[Task]: Based on the current state, output the updated scalarization weights in the exact "
-             "format [w1, w2, w3]. Do not output conversational text or explanations.")
+EDGE_ROLE = (
+    "[Role]: You are an autonomous UAV edge-agent navigating a 3D corridor. Your task is to "
+    "dynamically tune the multi-objective DRL reward weights (α1, α2, α3) for Transit Efficiency, "
+    "Network Reliability, and Safety."
+)
+EDGE_TASK = (
+    "[Task]: Based on the current state, output the updated scalarization weights in the exact "
+    "format [w1, w2, w3]. Do not output conversational text or explanations."
+)
 NO_EXAMPLES = "[Historical Examples]: None yet."
 # what each weight buys, in the words of the paper's example rationale
 OBJECTIVE_PHRASES = ("forward transit", "network reliability", "collision avoidance")
@@ -41,15 +45,23 @@ def format_weights(w: Sequence[float], brackets: str = "()") -> str:
     return brackets[0] + ", ".join(format_weight(x) for x in w) + brackets[1]
 
 
-def edge_current_state(target_code: int, neighbour_id: int, neighbour_code: int, neighbour_dist_m: float,
-                       node_name: str, link_code: int) -> str:
+def edge_current_state(
+    target_code: int,
+    neighbour_id: int,
+    neighbour_code: int,
+    neighbour_dist_m: float,
+    node_name: str,
+    link_code: int,
+) -> str:
     """The ``[Current State]`` line from L(o_t^m) of one UAV."""
     parts = [f"Distance to target is {TARGET_STATES[target_code]}."]
     if neighbour_id < 0:
         parts.append("No neighbor UAV is within sensing range (Safe zone).")
     else:
-        parts.append(f"Neighbor UAV-{neighbour_id} is in the {NEIGHBOUR_ZONES[neighbour_code]} zone "
-                     f"({neighbour_dist_m:.1f}m).")
+        parts.append(
+            f"Neighbor UAV-{neighbour_id} is in the {NEIGHBOUR_ZONES[neighbour_code]} zone "
+            f"({neighbour_dist_m:.1f}m)."
+        )
     parts.append(f"Network link to {node_name} is {LINK_STATES[link_code]}.")
     return "[Current State]: " + " ".join(parts)
 
@@ -72,8 +84,10 @@ def edge_example(neighbour_code: int, link_code: int, weights: Sequence[float]) 
 @lru_cache(maxsize=4096)
 def _edge_example(neighbour_code: int, link_code: int, w1: float, w2: float, w3: float) -> str:
     w = (w1, w2, w3)
-    return (f"When Neighbor was {NEIGHBOUR_ZONES[neighbour_code]} and Link was {LINK_STATES[link_code]}, "
-            f"optimal weights were {format_weights(w)} {rationale(w)}.")
+    return (
+        f"When Neighbor was {NEIGHBOUR_ZONES[neighbour_code]} and Link was {LINK_STATES[link_code]}, "
+        f"optimal weights were {format_weights(w)} {rationale(w)}."
+    )
 
 
 def edge_examples_section(examples: Sequence[str]) -> str:
@@ -90,22 +104,32 @@ def build_edge_prompt(current_state: str, examples: Sequence[str]) -> str:
 
 # ----------------------------------------------------------------------------------- HAPS
 
-HAPS_ROLE = ("[Role]: You are the HAPS meta-controller of an integrated terrestrial and non-terrestrial "
-             "network (ITNTN). You balance the load of the TBSs and the HAPS so that no node exceeds its "
-             "user quota Q_c while the aggregate throughput stays high.")
+HAPS_ROLE = (
+    "[Role]: You are the HAPS meta-controller of an integrated terrestrial and non-terrestrial "
+    "network (ITNTN). You balance the load of the TBSs and the HAPS so that no node exceeds its "
+    "user quota Q_c while the aggregate throughput stays high."
+)
 
 
 def haps_task(num_zones: int) -> str:
     zones = "Z1" if num_zones == 1 else f"Z1 to Z{num_zones}"
-    return ("[Task]: For each zone choose one directive: Offload (move the zone's UAVs off their congested "
-            "node), Recall (bring the zone's UAVs back from the HAPS to terrestrial nodes), or Idle (no "
-            f"change). Output exactly one line per zone, {zones}, in the format Z<k>: <Offload|Recall|Idle>. "
-            "Do not output anything else.")
+    return (
+        "[Task]: For each zone choose one directive: Offload (move the zone's UAVs off their congested "
+        "node), Recall (bring the zone's UAVs back from the HAPS to terrestrial nodes), or Idle (no "
+        f"change). Output exactly one line per zone, {zones}, in the format Z<k>: <Offload|Recall|Idle>. "
+        "Do not output anything else."
+    )
 
 
-def build_haps_prompt(node_names: Sequence[str], load: Sequence[float], quota: Sequence[float],
-                      backhaul_used_bps: float, backhaul_cap_bps: float, uavs_per_zone: Sequence[int],
-                      zone_node: Sequence[int] | None = None) -> str:
+def build_haps_prompt(
+    node_names: Sequence[str],
+    load: Sequence[float],
+    quota: Sequence[float],
+    backhaul_used_bps: float,
+    backhaul_cap_bps: float,
+    uavs_per_zone: Sequence[int],
+    zone_node: Sequence[int] | None = None,
+) -> str:
     """The HAPS prompt from the meta-observation o_T^HAPS.
 
     :param node_names: (N,) names, HAPS last
@@ -115,14 +139,16 @@ def build_haps_prompt(node_names: Sequence[str], load: Sequence[float], quota: S
     :param uavs_per_zone: (Z,) UAV count per zone
     :param zone_node: (Z,) home TBS of each zone, the node Recall returns UAVs to (-1: none)
     """
-    loads = ", ".join(f"{n} {int(round(l))}/{int(round(q))}" for n, l, q in zip(node_names, load, quota))
+    loads = ", ".join(f"{n} {round(float(c))}/{round(float(q))}" for n, c, q in zip(node_names, load, quota))
     zones = []
     for z, count in enumerate(uavs_per_zone):
         home = "no TBS"
         if zone_node is not None and 0 <= int(zone_node[z]) < len(node_names):
             home = f"home {node_names[int(zone_node[z])]}"
         zones.append(f"Z{z + 1} ({home}) {int(count)}")
-    state = (f"[Current State]: Node loads (associated UAVs / quota): {loads}. HAPS backhaul in use: "
-             f"{backhaul_used_bps / 1e6:.1f} of {backhaul_cap_bps / 1e6:.1f} Mbps. "
-             f"UAVs per zone: {', '.join(zones)}.")
+    state = (
+        f"[Current State]: Node loads (associated UAVs / quota): {loads}. HAPS backhaul in use: "
+        f"{backhaul_used_bps / 1e6:.1f} of {backhaul_cap_bps / 1e6:.1f} Mbps. "
+        f"UAVs per zone: {', '.join(zones)}."
+    )
     return "\n".join((HAPS_ROLE, state, haps_task(len(uavs_per_zone))))

@@ -120,8 +120,9 @@ class Ticket:
             except concurrent.futures.CancelledError:
                 self.completion = Completion(None, "cancelled", time.perf_counter() - self.submit_wall_s)
             except Exception as exc:  # noqa: BLE001 - a backend bug must not crash the run
-                self.completion = Completion(None, f"{type(exc).__name__}: {exc}",
-                                             time.perf_counter() - self.submit_wall_s)
+                self.completion = Completion(
+                    None, f"{type(exc).__name__}: {exc}", time.perf_counter() - self.submit_wall_s
+                )
         return self.completion
 
 
@@ -148,15 +149,29 @@ class CallScheduler:
     :param wait_timeout_s: longest wall time to wait for one answer before a ``timeout``
     """
 
-    def __init__(self, backend: LLMBackend, latency_s: float, dt_s: float, mode: str = "modeled",
-                 on_late: str = "wait", loop: Optional[BackgroundLoop] = None, wait_timeout_s: float = 60.0):
+    def __init__(
+        self,
+        backend: LLMBackend,
+        latency_s: float,
+        dt_s: float,
+        mode: str = "modeled",
+        on_late: str = "wait",
+        loop: Optional[BackgroundLoop] = None,
+        wait_timeout_s: float = 60.0,
+    ):
         if mode not in ("modeled", "measured"):
             raise ValueError(f"latency_mode must be 'modeled' or 'measured', got {mode!r}")
         if on_late not in ("wait", "apply_late", "drop"):
             raise ValueError(f"on_late must be 'wait', 'apply_late' or 'drop', got {on_late!r}")
         if backend.is_async and loop is None:
             raise ValueError("an asynchronous backend needs a BackgroundLoop")
-        self.backend, self.dt_s, self.mode, self.on_late, self.loop = backend, float(dt_s), mode, on_late, loop
+        self.backend, self.dt_s, self.mode, self.on_late, self.loop = (
+            backend,
+            float(dt_s),
+            mode,
+            on_late,
+            loop,
+        )
         self.latency_steps = delay_steps(latency_s, dt_s)
         self.wait_timeout_s = float(wait_timeout_s)
         self.pending: list[Ticket] = []
@@ -219,7 +234,11 @@ class CallScheduler:
         """Calls whose fate is decided now that the environment is at ``step``."""
         if not self.pending:
             return []
-        if self.mode == "modeled" and step < self._next_due and not any(t.stale or t.late for t in self.pending):
+        if (
+            self.mode == "modeled"
+            and step < self._next_due
+            and not any(t.stale or t.late for t in self.pending)
+        ):
             return []
         out: list[Resolution] = []
         keep: list[Ticket] = []
@@ -231,7 +250,9 @@ class CallScheduler:
                 out.append(r)
                 self._busy.discard(t.request.caller)
         self.pending = keep
-        self._next_due = min((t.due_step for t in keep if t.due_step is not None and not t.late), default=math.inf)
+        self._next_due = min(
+            (t.due_step for t in keep if t.due_step is not None and not t.late), default=math.inf
+        )
         return out
 
     def _resolve_one(self, t: Ticket, step: int) -> Optional[Resolution]:
@@ -239,7 +260,9 @@ class CallScheduler:
             if t.future is not None and not t.future.done():
                 t.future.cancel()
             return Resolution(t, t.get(0.0) if t.done() else None, "discarded", step)
-        if self.mode == "modeled" or (t.completion is not None and t.completion.recorded_delay_steps is not None):
+        if self.mode == "modeled" or (
+            t.completion is not None and t.completion.recorded_delay_steps is not None
+        ):
             if t.late:  # apply_late: apply as soon as it is back
                 c = t.get(0.0)
                 return Resolution(t, c, "apply", step) if c is not None else self._check_timeout(t, step)

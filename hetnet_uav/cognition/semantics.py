@@ -42,7 +42,8 @@ class SemanticThresholds:
             raise ValueError(f"warning_factor must be > 1, got {self.warning_factor}")
         if not 0 < self.target_near_m <= self.target_far_m:
             raise ValueError(
-                f"need 0 < target_near_m <= target_far_m, got {self.target_near_m}, {self.target_far_m}")
+                f"need 0 < target_near_m <= target_far_m, got {self.target_near_m}, {self.target_far_m}"
+            )
 
     @classmethod
     def from_config(cls, cfg) -> "SemanticThresholds":
@@ -53,8 +54,14 @@ class SemanticThresholds:
             sensing = float(cfg.env.observation.sensing_range_m)
         except Exception:  # noqa: BLE001 - env config without a sensing range
             pass
-        return cls(float(cfg.scenario.d_safe_m), float(c.warning_factor), float(c.wr_stable_mbps),
-                   float(c.target_near_m), float(c.target_far_m), sensing)
+        return cls(
+            float(cfg.scenario.d_safe_m),
+            float(c.warning_factor),
+            float(c.wr_stable_mbps),
+            float(c.target_near_m),
+            float(c.target_far_m),
+            sensing,
+        )
 
 
 def neighbour_zone(dist_m: np.ndarray, th: SemanticThresholds) -> np.ndarray:
@@ -84,7 +91,9 @@ def target_state(dist_m: np.ndarray, th: SemanticThresholds) -> np.ndarray:
     return code
 
 
-def nearest_neighbours(pos_m: np.ndarray, sensing_range_m: float = float("inf")) -> tuple[np.ndarray, np.ndarray]:
+def nearest_neighbours(
+    pos_m: np.ndarray, sensing_range_m: float = float("inf")
+) -> tuple[np.ndarray, np.ndarray]:
     """Nearest other UAV of each UAV.
 
     :param pos_m: positions, shape (M, 3) [m]
@@ -123,15 +132,25 @@ class SemanticState:
         return int(self.neighbour_zone.shape[0])
 
 
-def discretize(pos_m: np.ndarray, target_dist_m: np.ndarray, wr_mbps: np.ndarray, serving: np.ndarray,
-               th: SemanticThresholds, nearest: tuple[np.ndarray, np.ndarray] | None = None) -> SemanticState:
+def discretize(
+    pos_m: np.ndarray,
+    target_dist_m: np.ndarray,
+    wr_mbps: np.ndarray,
+    serving: np.ndarray,
+    th: SemanticThresholds,
+    nearest: tuple[np.ndarray, np.ndarray] | None = None,
+) -> SemanticState:
     """L(o) of all UAVs from positions (M,3) [m], target distances (M,) [m], WR (M,) [Mbps]
     and serving node indices (M,). ``nearest = (ids (M,), dist_m (M,))`` of the nearest
     neighbour in sensing range (-1 / inf: none) when already known, else computed."""
     ids, dist = nearest if nearest is not None else nearest_neighbours(pos_m, th.sensing_range_m)
     return SemanticState(
-        neighbour_id=ids, neighbour_dist_m=dist, neighbour_zone=neighbour_zone(dist, th),
-        serving=np.asarray(serving, dtype=np.int64), wr_mbps=np.asarray(wr_mbps, dtype=float),
-        link_state=link_state(wr_mbps, th), target_dist_m=np.asarray(target_dist_m, dtype=float),
+        neighbour_id=ids,
+        neighbour_dist_m=dist,
+        neighbour_zone=neighbour_zone(dist, th),
+        serving=np.asarray(serving, dtype=np.int64),
+        wr_mbps=np.asarray(wr_mbps, dtype=float),
+        link_state=link_state(wr_mbps, th),
+        target_dist_m=np.asarray(target_dist_m, dtype=float),
         target_state=target_state(target_dist_m, th),
     )

@@ -42,9 +42,13 @@ def rule_responder(request: dict, index: int) -> Reply:
 
 def _completion_body(content: str, model: str) -> bytes:
     body = {
-        "id": "chatcmpl-local", "object": "chat.completion", "created": int(time.time()), "model": model,
-        "choices": [{"index": 0, "finish_reason": "stop",
-                     "message": {"role": "assistant", "content": content}}],
+        "id": "chatcmpl-local",
+        "object": "chat.completion",
+        "created": int(time.time()),
+        "model": model,
+        "choices": [
+            {"index": 0, "finish_reason": "stop", "message": {"role": "assistant", "content": content}}
+        ],
         "usage": {"prompt_tokens": 0, "completion_tokens": 0, "total_tokens": 0},
     }
     return json.dumps(body).encode()
@@ -94,8 +98,11 @@ class FakeChatServer:
 
             def do_GET(self):
                 if self.path.rstrip("/").endswith("/models"):
-                    self._send(200, json.dumps({"object": "list", "data": [{"id": "local", "object": "model"}]})
-                               .encode(), {})
+                    self._send(
+                        200,
+                        json.dumps({"object": "list", "data": [{"id": "local", "object": "model"}]}).encode(),
+                        {},
+                    )
                 else:
                     self._send(404, b'{"error": "not found"}', {})
 
@@ -131,8 +138,15 @@ class FakeChatServer:
                     elif reply.status == 200:
                         body = _completion_body(reply.content or "", req.get("model", "local"))
                     else:
-                        body = json.dumps({"error": {"message": f"status {reply.status}", "type": "server_error",
-                                                     "code": reply.status}}).encode()
+                        body = json.dumps(
+                            {
+                                "error": {
+                                    "message": f"status {reply.status}",
+                                    "type": "server_error",
+                                    "code": reply.status,
+                                }
+                            }
+                        ).encode()
                     try:
                         self._send(reply.status, body, dict(reply.headers))
                     except (BrokenPipeError, ConnectionResetError):  # client gave up (timeout)
@@ -153,7 +167,9 @@ class FakeChatServer:
                     super().handle_error(request, client_address)
 
         self._server = Server(("127.0.0.1", 0), Handler)
-        self._thread = threading.Thread(target=self._server.serve_forever, name="fake-chat-server", daemon=True)
+        self._thread = threading.Thread(
+            target=self._server.serve_forever, name="fake-chat-server", daemon=True
+        )
         self._thread.start()
         return self
 

@@ -2,8 +2,9 @@
 call's fate in the simulation is decided (applied, failed, dropped, discarded).
 
 Fields: ``session`` (id of the wrapper that wrote it: train and eval append to one file),
-``reset`` (env resets of that wrapper before the call), ``tier`` (edge | haps), ``caller`` (UAV slot id, -1 = HAPS), ``caller_name``
-(``UAV-3`` / ``HAPS``), ``sim_time_s`` (request time), ``request_step``, ``applied_step``
+``reset`` (env resets of that wrapper before the call), ``tier`` (edge | haps), ``caller``
+(UAV slot id, -1 = HAPS), ``caller_name`` (``UAV-3`` / ``HAPS``), ``sim_time_s`` (request
+time), ``request_step``, ``resolved_step`` (when its fate was decided), ``applied_step``
 (null when not applied), ``prompt``, ``prompt_sha256``, ``answer`` (raw text, null on
 error), ``error``, ``parsed`` (weights or directive names, null on failure), ``outcome``
 (``ok`` | ``clipped`` | a parse-failure reason | ``error`` | ``late_dropped`` | ``discarded``

@@ -32,7 +32,7 @@ from .backends import make_backend
 from .backends.base import Request
 from .edge_agent import EdgeAgents
 from .haps_controller import HapsController
-from .prompts import DIRECTIVES, format_weights
+from .prompts import DIRECTIVES
 from .scheduler import BackgroundLoop, CallScheduler, Resolution, interval_steps
 from .transcript import TRANSCRIPT_NAME, TranscriptWriter, prompt_hash
 
@@ -63,8 +63,12 @@ class CognitiveSwarmEnv:
         self.haps_backend = (haps_backend or make_backend(cfg.llm.haps, "haps", c)) if self.haps_on else None
         if any(b is not None and b.is_async for b in (self.edge_backend, self.haps_backend)):
             self._loop = BackgroundLoop()
-        self.edge_sched = self._scheduler(self.edge_backend, float(c.t_edge_s), cfg.llm.edge) if self.edge_on else None
-        self.haps_sched = self._scheduler(self.haps_backend, float(c.t_cloud_s), cfg.llm.haps) if self.haps_on else None
+        self.edge_sched = (
+            self._scheduler(self.edge_backend, float(c.t_edge_s), cfg.llm.edge) if self.edge_on else None
+        )
+        self.haps_sched = (
+            self._scheduler(self.haps_backend, float(c.t_cloud_s), cfg.llm.haps) if self.haps_on else None
+        )
         path = None
         if run_dir is not None and bool(c.get("write_transcript", True)):
             path = Path(run_dir) / TRANSCRIPT_NAME
@@ -84,8 +88,15 @@ class CognitiveSwarmEnv:
         self._haps_reward_sum, self._haps_reward_n = 0.0, 0
         self.haps_macro_reward = math.nan
         self.haps_directives = np.zeros(int(env.num_zones), dtype=np.int64)
-        self.totals = {"edge_calls": 0, "edge_failures": 0, "haps_calls": 0, "haps_failures": 0,
-                       "discarded": 0, "edge_applied": 0, "haps_applied": 0}
+        self.totals = {
+            "edge_calls": 0,
+            "edge_failures": 0,
+            "haps_calls": 0,
+            "haps_failures": 0,
+            "discarded": 0,
+            "edge_applied": 0,
+            "haps_applied": 0,
+        }
         self.cognition_wall_s = 0.0  # wall time spent in this wrapper outside env.step
         self._flushed_count = 0
         self.session = uuid.uuid4().hex[:8]  # tells apart wrappers appending to one transcript (train, eval)
@@ -95,9 +106,14 @@ class CognitiveSwarmEnv:
     def _scheduler(self, backend, latency_s: float, bcfg) -> CallScheduler:
         c = self.cfg.cognition
         retries = int(bcfg.get("max_retries", 0))
-        budget = float(bcfg.get("timeout_s", 30.0)) * (retries + 1) + \
-            float(bcfg.get("retry_backoff_s", 0.5)) * (2 ** retries) + float(c.get("wait_margin_s", 5.0))
-        return CallScheduler(backend, latency_s, self.dt_s, str(c.latency_mode), str(c.on_late), self._loop, budget)
+        budget = (
+            float(bcfg.get("timeout_s", 30.0)) * (retries + 1)
+            + float(bcfg.get("retry_backoff_s", 0.5)) * (2**retries)
+            + float(c.get("wait_margin_s", 5.0))
+        )
+        return CallScheduler(
+            backend, latency_s, self.dt_s, str(c.latency_mode), str(c.on_late), self._loop, budget
+        )
 
     # ------------------------------------------------------------------ array API
     def __getattr__(self, name: str) -> Any:  # num_nodes, spaces, split_action, ...
@@ -122,7 +138,9 @@ class CognitiveSwarmEnv:
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Reset the env; outstanding calls are discarded; memory D^m is kept."""
-        obs, info = self.env.reset(seed=seed, options=options) if options is not None else self.env.reset(seed=seed)
+        obs, info = (
+            self.env.reset(seed=seed, options=options) if options is not None else self.env.reset(seed=seed)
+        )
         t0 = time.perf_counter()
         for sched in (self.edge_sched, self.haps_sched):
             if sched is not None:
@@ -130,8 +148,17 @@ class CognitiveSwarmEnv:
                     r.status = "discarded"
                     self._record(r, None, None)
         m = self.num_uavs
-        for arr in (self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n,
-                    self._int_reward, self._int_alpha, self._int_steps, self._int_crash, self._have_interval):
+        for arr in (
+            self.flight_calls,
+            self.flight_failures,
+            self.flight_latency_sum_s,
+            self.flight_latency_n,
+            self._int_reward,
+            self._int_alpha,
+            self._int_steps,
+            self._int_crash,
+            self._have_interval,
+        ):
             arr[...] = 0
         self.edge.memory.abandon_open()
         self._resets += 1
@@ -157,7 +184,9 @@ class CognitiveSwarmEnv:
         self._int_alpha += alpha
         self._int_steps += 1
         crash = info.get("crash")
-        self._int_crash |= np.asarray(crash, dtype=bool) if crash is not None else np.asarray(terminated, dtype=bool)
+        self._int_crash |= (
+            np.asarray(crash, dtype=bool) if crash is not None else np.asarray(terminated, dtype=bool)
+        )
         hr = info.get("haps_reward")
         if hr is not None:
             self._haps_reward_sum += float(hr)
@@ -180,8 +209,17 @@ class CognitiveSwarmEnv:
             ep["llm_mean_latency_s"] = float(self.flight_latency_sum_s[u] / n) if n else None
         if self.edge_sched is not None:
             self.edge_sched.discard(idx.tolist())
-        for arr in (self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n,
-                    self._int_reward, self._int_alpha, self._int_steps, self._int_crash, self._have_interval):
+        for arr in (
+            self.flight_calls,
+            self.flight_failures,
+            self.flight_latency_sum_s,
+            self.flight_latency_n,
+            self._int_reward,
+            self._int_alpha,
+            self._int_steps,
+            self._int_crash,
+            self._have_interval,
+        ):
             arr[idx] = 0
 
     def _mean_alpha(self, idx) -> np.ndarray:
@@ -198,7 +236,9 @@ class CognitiveSwarmEnv:
         if step % self.n_llm == 0:
             everyone = np.arange(self.num_uavs)
             if step > 0:
-                self.edge.close_interval(everyone, self._int_reward, self._int_crash, self._mean_alpha(everyone))
+                self.edge.close_interval(
+                    everyone, self._int_reward, self._int_crash, self._mean_alpha(everyone)
+                )
                 self._have_interval = ~np.asarray(ended, dtype=bool) & (self._int_steps >= self.n_llm)
             snap = self.env.snapshot() if self.edge_on else None
             if self.edge_on:
@@ -236,7 +276,9 @@ class CognitiveSwarmEnv:
             self._flushed_count = self.transcript.count
         extra["haps_macro_reward"] = self.haps_macro_reward
         extra["haps_directives"] = self.haps_directives.copy()
-        extra["llm_failures_step"] = self.totals["edge_failures"] + self.totals["haps_failures"] - fails_before
+        extra["llm_failures_step"] = (
+            self.totals["edge_failures"] + self.totals["haps_failures"] - fails_before
+        )
         return extra
 
     def _apply_edge(self, resolutions: list[Resolution]) -> None:
@@ -304,17 +346,26 @@ class CognitiveSwarmEnv:
         status = outcome if outcome is not None else r.status
         applied = r.status == "apply"
         rec = {
-            "session": self.session, "reset": self._resets, "tier": req.tier, "caller": req.caller,
+            "session": self.session,
+            "reset": self._resets,
+            "tier": req.tier,
+            "caller": req.caller,
             "caller_name": "HAPS" if req.caller < 0 else f"UAV-{req.caller}",
-            "sim_time_s": round(float(req.sim_time_s), 9), "request_step": t.request_step,
-            "resolved_step": r.step, "applied_step": r.step if applied else None,
-            "prompt": req.prompt, "prompt_sha256": prompt_hash(req.prompt),
-            "answer": None if c is None else c.text, "error": None if c is None else c.error,
-            "parsed": parsed, "outcome": status,
+            "sim_time_s": round(float(req.sim_time_s), 9),
+            "request_step": t.request_step,
+            "resolved_step": r.step,
+            "applied_step": r.step if applied else None,
+            "prompt": req.prompt,
+            "prompt_sha256": prompt_hash(req.prompt),
+            "answer": None if c is None else c.text,
+            "error": None if c is None else c.error,
+            "parsed": parsed,
+            "outcome": status,
             "failure": bool(parsed is None and r.status != "discarded" and r.status != "unresolved"),
             "wall_latency_s": None if c is None else round(float(c.wall_latency_s), 6),
             "sim_latency_s": round(float((r.step - t.request_step) * self.dt_s), 9) if applied else None,
-            "backend": getattr(backend, "name", None), "model": getattr(backend, "model", None),
+            "backend": getattr(backend, "name", None),
+            "model": getattr(backend, "model", None),
             "attempts": None if c is None else c.attempts,
         }
         if req.tier == "haps":
@@ -341,7 +392,9 @@ class CognitiveSwarmEnv:
                 for r in sched.drain(step):
                     self._record(r, None, None)
         if self._loop is not None:
-            self._loop.close([b for b in (self.edge_backend, self.haps_backend) if b is not None and b.is_async])
+            self._loop.close(
+                [b for b in (self.edge_backend, self.haps_backend) if b is not None and b.is_async]
+            )
         self.transcript.close()
         fn = getattr(self.env, "close", None)
         if callable(fn):

@@ -30,8 +30,12 @@ def make_backend(backend_cfg, tier: str, cognition_cfg=None) -> LLMBackend:
 
         path = backend_cfg.get("transcript")
         if not path:
-            raise ConfigError(f"llm.{tier}.transcript", path, "the path of a recorded llm_transcript.jsonl "
-                              "(backend=replay), e.g. llm.edge.transcript=outputs/<run>/llm_transcript.jsonl")
+            raise ConfigError(
+                f"llm.{tier}.transcript",
+                path,
+                "the path of a recorded llm_transcript.jsonl "
+                "(backend=replay), e.g. llm.edge.transcript=outputs/<run>/llm_transcript.jsonl",
+            )
         from pathlib import Path
 
         if not Path(path).is_file():
@@ -40,5 +44,14 @@ def make_backend(backend_cfg, tier: str, cognition_cfg=None) -> LLMBackend:
     raise ValueError(f"llm.{tier}.backend={kind!r} is not allowed; allowed: 'rule', 'openai', 'replay'")
 
 
-__all__ = ["Completion", "LLMBackend", "Request", "OpenAIBackend", "ReplayBackend", "ReplayMissError",
-           "RuleEdgeBackend", "RuleHapsBackend", "make_backend"]
+__all__ = [
+    "Completion",
+    "LLMBackend",
+    "Request",
+    "OpenAIBackend",
+    "ReplayBackend",
+    "ReplayMissError",
+    "RuleEdgeBackend",
+    "RuleHapsBackend",
+    "make_backend",
+]

@@ -30,18 +30,33 @@ class OpenAIBackend(LLMBackend):
     name = "openai"
     is_async = True
 
-    def __init__(self, *, model: str, base_url: str, api_key_env: str = "OPENAI_API_KEY",
-                 temperature: float = 0.0, max_tokens: int = 64, timeout_s: float = 30.0,
-                 max_retries: int = 2, retry_backoff_s: float = 0.5, max_concurrency: int = 32,
-                 structured_output: bool = False, system_prompt: Optional[str] = None,
-                 extra_body: Optional[dict] = None):
+    def __init__(
+        self,
+        *,
+        model: str,
+        base_url: str,
+        api_key_env: str = "OPENAI_API_KEY",
+        temperature: float = 0.0,
+        max_tokens: int = 64,
+        timeout_s: float = 30.0,
+        max_retries: int = 2,
+        retry_backoff_s: float = 0.5,
+        max_concurrency: int = 32,
+        structured_output: bool = False,
+        system_prompt: Optional[str] = None,
+        extra_body: Optional[dict] = None,
+    ):
         if not model:
             raise ValueError("llm.<tier>.model must name the served model for the openai backend")
         if max_concurrency < 1:
             raise ValueError(f"max_concurrency must be >= 1, got {max_concurrency}")
         self.model, self.base_url = model, base_url
         self.api_key = os.environ.get(api_key_env) or DUMMY_API_KEY
-        self.temperature, self.max_tokens, self.timeout_s = float(temperature), int(max_tokens), float(timeout_s)
+        self.temperature, self.max_tokens, self.timeout_s = (
+            float(temperature),
+            int(max_tokens),
+            float(timeout_s),
+        )
         self.max_retries, self.retry_backoff_s = int(max_retries), float(retry_backoff_s)
         self.max_concurrency = int(max_concurrency)
         self.structured_output, self.system_prompt = bool(structured_output), system_prompt
@@ -56,21 +71,32 @@ class OpenAIBackend(LLMBackend):
         extra = bcfg.get("extra_body") or {}
         try:
             from omegaconf import OmegaConf
+
             extra = OmegaConf.to_container(extra, resolve=True) if not isinstance(extra, dict) else extra
         except Exception:  # noqa: BLE001 - plain dict already
             pass
-        return cls(model=bcfg.model, base_url=bcfg.base_url, api_key_env=bcfg.api_key_env,
-                   temperature=bcfg.temperature, max_tokens=bcfg.max_tokens, timeout_s=bcfg.timeout_s,
-                   max_retries=bcfg.max_retries, retry_backoff_s=bcfg.get("retry_backoff_s", 0.5),
-                   max_concurrency=bcfg.max_concurrency, structured_output=bcfg.structured_output,
-                   system_prompt=bcfg.get("system_prompt"), extra_body=extra)
+        return cls(
+            model=bcfg.model,
+            base_url=bcfg.base_url,
+            api_key_env=bcfg.api_key_env,
+            temperature=bcfg.temperature,
+            max_tokens=bcfg.max_tokens,
+            timeout_s=bcfg.timeout_s,
+            max_retries=bcfg.max_retries,
+            retry_backoff_s=bcfg.get("retry_backoff_s", 0.5),
+            max_concurrency=bcfg.max_concurrency,
+            structured_output=bcfg.structured_output,
+            system_prompt=bcfg.get("system_prompt"),
+            extra_body=extra,
+        )
 
     def _ensure_client(self):
         if self._client is None:
             from openai import AsyncOpenAI
 
-            self._client = AsyncOpenAI(base_url=self.base_url, api_key=self.api_key, timeout=self.timeout_s,
-                                       max_retries=0)
+            self._client = AsyncOpenAI(
+                base_url=self.base_url, api_key=self.api_key, timeout=self.timeout_s, max_retries=0
+            )
             self._sem = asyncio.Semaphore(self.max_concurrency)
         return self._client
 
@@ -79,11 +105,16 @@ class OpenAIBackend(LLMBackend):
         return msgs + [{"role": "user", "content": prompt}]
 
     def _kwargs(self, request: Request) -> dict:
-        kw = dict(model=self.model, messages=self._messages(request.prompt), temperature=self.temperature,
-                  max_tokens=self.max_tokens)
+        kw = dict(
+            model=self.model,
+            messages=self._messages(request.prompt),
+            temperature=self.temperature,
+            max_tokens=self.max_tokens,
+        )
         if self.structured_output:
-            kw["response_format"] = (haps_json_schema(request.num_zones) if request.tier == "haps"
-                                     else edge_json_schema())
+            kw["response_format"] = (
+                haps_json_schema(request.num_zones) if request.tier == "haps" else edge_json_schema()
+            )
         if self.extra_body:
             kw["extra_body"] = self.extra_body
         return kw
@@ -94,8 +125,12 @@ class OpenAIBackend(LLMBackend):
         client = self._ensure_client()
         t0 = time.perf_counter()
         attempts, error = 0, None
-        retryable = (openai.RateLimitError, openai.InternalServerError, openai.APITimeoutError,
-                     openai.APIConnectionError)
+        retryable = (
+            openai.RateLimitError,
+            openai.InternalServerError,
+            openai.APITimeoutError,
+            openai.APIConnectionError,
+        )
         async with self._sem:
             for attempt in range(self.max_retries + 1):
                 attempts = attempt + 1
@@ -109,7 +144,7 @@ class OpenAIBackend(LLMBackend):
                 except retryable as exc:
                     error = _describe(exc)
                     if attempt < self.max_retries:
-                        await asyncio.sleep(max(self.retry_backoff_s * 2 ** attempt, _retry_after_s(exc)))
+                        await asyncio.sleep(max(self.retry_backoff_s * 2**attempt, _retry_after_s(exc)))
                 except Exception as exc:  # noqa: BLE001 - never crash the run on a bad answer
                     error = _describe(exc)
                     break

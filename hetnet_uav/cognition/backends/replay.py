@@ -51,8 +51,11 @@ class ReplayBackend(LLMBackend):
             return None
         used = self._used[h]
         for i, rec in enumerate(recs):  # same caller, same simulated time
-            if i not in used and rec.get("caller") == request.caller and \
-                    abs(float(rec.get("sim_time_s", -1e9)) - request.sim_time_s) < 1e-6:
+            if (
+                i not in used
+                and rec.get("caller") == request.caller
+                and abs(float(rec.get("sim_time_s", -1e9)) - request.sim_time_s) < 1e-6
+            ):
                 used.add(i)
                 return rec
         for i, rec in enumerate(recs):
@@ -67,8 +70,10 @@ class ReplayBackend(LLMBackend):
         if rec is None:
             if self.on_missing == "error":
                 raise ReplayMissError(
-                    f"replay: {self.tier} prompt (sha256 {h[:12]}…, caller {request.caller}, t={request.sim_time_s:.2f} s) "
-                    f"is not in {self.path}; set llm.{self.tier}.on_missing=fallback to keep the last valid answer")
+                    f"replay: {self.tier} prompt (sha256 {h[:12]}…, caller {request.caller}, "
+                    f"t={request.sim_time_s:.2f} s) is not in {self.path}; set "
+                    f"llm.{self.tier}.on_missing=fallback to keep the last valid answer"
+                )
             return Completion(None, "replay_missing", 0.0)
         delay = None  # steps from request to effect, as recorded (None: the configured latency)
         text, error, outcome = rec.get("answer"), rec.get("error"), rec.get("outcome")
@@ -79,5 +84,6 @@ class ReplayBackend(LLMBackend):
                 delay = int(rec["resolved_step"]) - int(rec["request_step"])
         if outcome in ("late_dropped", "timeout"):  # the answer never took effect
             text, error = None, outcome
-        return Completion(text, error, 0.0, recorded_latency_s=rec.get("wall_latency_s"),
-                          recorded_delay_steps=delay)
+        return Completion(
+            text, error, 0.0, recorded_latency_s=rec.get("wall_latency_s"), recorded_delay_steps=delay
+        )

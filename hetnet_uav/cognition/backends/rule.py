@@ -36,14 +36,13 @@ import re
 import numpy as np
 
 from ..prompts import DIRECTIVES, format_weights
-from ..semantics import LINK_STATES, NEIGHBOUR_ZONES, TARGET_STATES
 from .base import Completion, LLMBackend, Request
 
-_TARGET = re.compile(r"Distance to target is (Far|Approaching|Near)\.")
-_NEIGHBOUR = re.compile(r"Neighbor UAV-\d+ is in the (Safe|Warning|Critical) zone|No neighbor UAV is within")
-_LINK = re.compile(r"Network link to \S+ is (Stable|Degraded|Hand-over)\.")
-_EXAMPLE = re.compile(r"When Neighbor was (Safe|Warning|Critical) and Link was (Stable|Degraded|Hand-over), "
-                      r"optimal weights were \(([^)]*)\)")
+_STATE = re.compile(
+    r"Distance to target is (Far|Approaching|Near)\. (?:Neighbor UAV-\d+ is in the "
+    r"(Safe|Warning|Critical) zone \([^)]*\)|No neighbor UAV is within [^.]*)\. "
+    r"Network link to \S+ is (Stable|Degraded|Hand-over)\."
+)
 _LOADS = re.compile(r"Node loads \(associated UAVs / quota\): ([^\n]*?)\. HAPS backhaul")
 _LOAD_ITEM = re.compile(r"(\S+) (\d+)/(\d+)")
 _BACKHAUL = re.compile(r"HAPS backhaul in use: ([0-9.]+) of ([0-9.]+) Mbps")
@@ -66,8 +65,8 @@ _TABLE_CACHE: dict = {}
 
 def table_weights(neighbour: str, link: str, target: str) -> np.ndarray:
     """The edge table above for one descriptor triple."""
-    for (n, l, t), w in EDGE_TABLE.items():
-        if n == neighbour and l in (None, link) and t in (None, target):
+    for (n, lk, t), w in EDGE_TABLE.items():
+        if n == neighbour and lk in (None, link) and t in (None, target):
             return np.asarray(w, dtype=float)
     raise ValueError(f"no rule for neighbour={neighbour!r}, link={link!r}, target={target!r}")
 
@@ -85,24 +84,27 @@ class RuleEdgeBackend(LLMBackend):
     def answer(self, prompt: str) -> str:
         lines = prompt.split("\n")
         state = next((ln for ln in lines if ln.startswith("[Current State]")), prompt)
-        examples = next((ln for ln in lines if ln.startswith("[Historical Example")), prompt)
-        t, n, l = _TARGET.search(state), _NEIGHBOUR.search(state), _LINK.search(state)
-        if t is None or n is None or l is None:
+        m = _STATE.search(state)
+        if m is None:
             return "I cannot read the current state."
-        target, link = t.group(1), l.group(1)
-        neighbour = n.group(1) or "Safe"
-        assert neighbour in NEIGHBOUR_ZONES and link in LINK_STATES and target in TARGET_STATES
+        target, neighbour, link = m.group(1), m.group(2) or "Safe", m.group(3)
         w = _TABLE_CACHE.get((neighbour, link, target))
         if w is None:
-            w = _TABLE_CACHE.setdefault((neighbour, link, target), tuple(float(x) for x in table_weights(neighbour, link, target)))
-        key = f"When Neighbor was {neighbour} and Link was {link},"
-        same = [ex[2] for ex in _EXAMPLE.findall(examples) if ex[0] == neighbour and ex[1] == link] \
-            if self.blend > 0.0 and key in examples else []
-        if same:
-            vals = [[float(x) for x in ex.split(",")] for ex in same]
-            mean = [sum(v[i] for v in vals) / len(vals) for i in range(3)]
-            w = tuple((1.0 - self.blend) * a + self.blend * b for a, b in zip(w, mean))
-        total = sum(w)
+            w = _TABLE_CACHE.setdefault(
+                (neighbour, link, target), tuple(float(x) for x in table_weights(neighbour, link, target))
+            )
+        if self.blend > 0.0:
+            key = f"When Neighbor was {neighbour} and Link was {link}, optimal weights were ("
+            examples = next((ln for ln in lines if ln.startswith("[Historical Example")), "")
+            if key in examples:
+                n, acc = 0, [0.0, 0.0, 0.0]
+                for part in examples.split(key)[1:]:  # each matching example's "(a, b, c)"
+                    vals = part[: part.index(")")].split(",")
+                    acc = [a + float(v) for a, v in zip(acc, vals)]
+                    n += 1
+                b = self.blend
+                w = tuple((1.0 - b) * x + b * a / n for x, a in zip(w, acc))
+        total = w[0] + w[1] + w[2]
         return format_weights([round(x / total, 2) for x in w], brackets="[]")
 
     def complete(self, request: Request) -> Completion:
