@@ -7,7 +7,8 @@ Named after gym-pybullet-drones' ``Physics.DYN``; the force model is the one in
   ``a = (R e_z sum_i f_i + d) / m - g e_z``, ``x += v h + a h^2 / 2``, ``v += a h``
   (exact for constant acceleration, so free fall matches ``z0 - g t^2/2`` to rounding);
 - rotation: ``w += h J^-1 (tau - w x J w)`` (body rates), then the attitude is advanced
-  by the exact rotation of ``w h`` (``q <- q * exp(w h / 2)``), quaternion renormalized.
+  by the exact rotation of ``w h`` (``q <- q * exp(w h / 2)``; the compiled kernel uses the
+  Taylor series when ``|w| h / 2 < 0.1 rad``, absolute error < 3e-11), quaternion renormalized.
 
 A non-finite or absurd state (see ``base.DIVERGED_*``) is reset to the last finite
 position, level and at rest, and flagged in ``diverged``.
