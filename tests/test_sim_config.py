@@ -42,16 +42,16 @@ def test_mass_mismatch_is_a_config_error_from_the_swarm_too():
         QuadSwarm(cfg.physics, cfg.scenario, seed=0)
 
 
-def test_unknown_backend_and_missing_optional_backend_are_one_line():
+def test_unknown_backend_and_missing_optional_backend_are_one_line(monkeypatch):
+    import sys
+
     from hetnet_uav.sim.backends import BackendUnavailable, make_backend
 
     msg = _message(["physics=warp"])
     assert "physics/warp" in msg and "dyn" in msg
     cfg = compose(["physics=gpd"])
     af = Airframe.from_config(cfg.physics)
-    try:
-        import gym_pybullet_drones  # noqa: F401
-    except ImportError:
-        with pytest.raises(BackendUnavailable) as info:
-            make_backend(cfg.physics, af, 2)
-        assert "\n" not in str(info.value) and "pip install" in str(info.value)
+    monkeypatch.setitem(sys.modules, "hetnet_uav.sim.backends.gpd", None)  # import now fails
+    with pytest.raises(BackendUnavailable) as info:
+        make_backend(cfg.physics, af, 2)
+    assert "\n" not in str(info.value) and "pip install" in str(info.value) and "gym-pybullet-drones" in str(info.value)
