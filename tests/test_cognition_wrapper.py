@@ -107,3 +107,23 @@ def test_real_env_transcript_and_infos(real_run):
     # α stays on the simplex all along
     a = real_run["alphas"]
     assert np.all(a >= 0) and np.allclose(a.sum(axis=2), 1.0)
+
+
+def test_observation_shows_new_alpha_from_step_k_plus_12():
+    """The α feature of the observation returned at step k + 12 already holds the answer."""
+    from hetnet_uav.config import compose
+    from hetnet_uav.env.core import SwarmEnv
+
+    from cognition_helpers import ScriptedBackend
+
+    cfg = compose(["method=edge_only", "scenario.num_uavs=3", "cognition.trigger=always"])
+    env = SwarmEnv(cfg)
+    sl = env.obs_builder.slices["weights"]
+    w = CognitiveSwarmEnv(env, cfg, None, edge_backend=ScriptedBackend(lambda r: "[0.2, 0.3, 0.5]"))
+    obs, _ = w.reset(seed=0)
+    default = np.array(env.weights[0])
+    for step in range(1, 13):
+        obs, *_ = w.step(env.join_action(np.zeros(3, dtype=int), env.serving))
+        expect = [0.2, 0.3, 0.5] if step == 12 else default
+        np.testing.assert_allclose(obs[:, sl], np.tile(expect, (3, 1)), atol=1e-6, err_msg=f"step {step}")
+    w.close()

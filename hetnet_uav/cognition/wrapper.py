@@ -6,8 +6,10 @@ T_HAPS ticks the HAPS controller — all prompts of a tick go out at once; answe
 has come (see :mod:`.scheduler`) are parsed and applied with ``env.set_weights`` /
 ``env.apply_haps_directive``. Applied after the step that reaches step k + n, so the
 transition starting at k + n is the first one they govern (``info["alpha"]`` of the env
-shows it); the α feature inside the observation returned at step k + n still shows the
-old weights (the env computed it before), from k + n + 1 on the new ones.
+shows it). The env built the observation returned at step k + n before the answer was
+applied; when the env exposes its layout (``env.obs_builder.slices["weights"]``) the wrapper
+writes the new α into that observation, so the policy sees the weights that govern its
+next reward; otherwise that one observation shows the old α.
 
 It reads only ``env.snapshot()``, ``env.meta_observation()`` and the step infos. Finished
 UAV-episode dicts gain ``llm_calls``, ``llm_failures``, ``llm_mean_latency_s`` (mean
@@ -99,6 +101,10 @@ class CognitiveSwarmEnv:
         }
         self.cognition_wall_s = 0.0  # wall time spent in this wrapper outside env.step
         self._flushed_count = 0
+        # the α feature of the observation, patched when an answer lands (see module doc)
+        slices = getattr(getattr(env, "obs_builder", None), "slices", None)
+        self._alpha_slice = slices.get("weights") if isinstance(slices, dict) else None
+        self._applied_idx: list[int] = []
         self.session = uuid.uuid4().hex[:8]  # tells apart wrappers appending to one transcript (train, eval)
         self._resets = 0
         self._closed = False
@@ -166,6 +172,7 @@ class CognitiveSwarmEnv:
         self.haps_macro_reward = math.nan
         self.haps_directives = np.zeros(int(self.env.num_zones), dtype=np.int64)
         extra = self._ticks(0, np.zeros(m, dtype=bool))
+        self._patch_obs(obs)
         info.update(extra)
         self.cognition_wall_s += time.perf_counter() - t0
         return obs, info
@@ -195,6 +202,7 @@ class CognitiveSwarmEnv:
         if ended.any():
             self._end_flights(np.flatnonzero(ended), info.get("episodes", ()))
         info.update(self._ticks(step, ended))
+        self._patch_obs(obs)
         self.cognition_wall_s += time.perf_counter() - t0
         return obs, r_vec, terminated, truncated, info
 
@@ -221,6 +229,14 @@ class CognitiveSwarmEnv:
             self._have_interval,
         ):
             arr[idx] = 0
+
+    def _patch_obs(self, obs) -> None:
+        """Write newly applied weights into the α feature of the observation just returned."""
+        if self._applied_idx:
+            if self._alpha_slice is not None and isinstance(obs, np.ndarray) and obs.ndim == 2:
+                idx = np.asarray(self._applied_idx, dtype=np.int64)
+                obs[idx, self._alpha_slice] = np.asarray(self.env.weights)[idx]
+            self._applied_idx = []
 
     def _mean_alpha(self, idx) -> np.ndarray:
         n = np.maximum(self._int_steps[idx], 1)[:, None]
@@ -313,6 +329,7 @@ class CognitiveSwarmEnv:
             self._record(r, outcome, None if parsed is None else [float(x) for x in parsed])
         if ok_idx:
             self.env.set_weights(np.asarray(ok_w), np.asarray(ok_idx, dtype=np.int64))
+            self._applied_idx.extend(ok_idx)
             self.totals["edge_applied"] += len(ok_idx)
 
     def _apply_haps(self, resolutions: list[Resolution]) -> None:
