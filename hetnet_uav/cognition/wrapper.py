@@ -84,8 +84,7 @@ class CognitiveSwarmEnv:
         # interval sums since the last edge tick
         self._int_reward = np.zeros(m)
         self._int_alpha = np.zeros((m, 3))
-        self._int_steps = np.zeros(m, dtype=np.int64)
-        self._int_crash = np.zeros(m, dtype=bool)
+        self._int_start = np.zeros(m, dtype=np.int64)  # step the slot's interval sums started
         self._have_interval = np.zeros(m, dtype=bool)
         self._haps_reward_sum, self._haps_reward_n = 0.0, 0
         self.haps_macro_reward = math.nan
@@ -161,8 +160,7 @@ class CognitiveSwarmEnv:
             self.flight_latency_n,
             self._int_reward,
             self._int_alpha,
-            self._int_steps,
-            self._int_crash,
+            self._int_start,
             self._have_interval,
         ):
             arr[...] = 0
@@ -189,26 +187,24 @@ class CognitiveSwarmEnv:
             scalar = (np.asarray(r_vec, dtype=float) * alpha).sum(axis=1)
         self._int_reward += scalar
         self._int_alpha += alpha
-        self._int_steps += 1
-        crash = info.get("crash")
-        self._int_crash |= (
-            np.asarray(crash, dtype=bool) if crash is not None else np.asarray(terminated, dtype=bool)
-        )
         hr = info.get("haps_reward")
         if hr is not None:
             self._haps_reward_sum += float(hr)
             self._haps_reward_n += 1
         ended = np.logical_or(terminated, truncated)
         if ended.any():
-            self._end_flights(np.flatnonzero(ended), info.get("episodes", ()))
+            idx = np.flatnonzero(ended)
+            self._end_flights(idx, info.get("episodes", ()), np.asarray(terminated, dtype=bool)[idx], step)
         info.update(self._ticks(step, ended))
         self._patch_obs(obs)
         self.cognition_wall_s += time.perf_counter() - t0
         return obs, r_vec, terminated, truncated, info
 
     # ------------------------------------------------------------------ internals
-    def _end_flights(self, idx: np.ndarray, episodes) -> None:
-        self.edge.close_interval(idx, self._int_reward[idx], self._int_crash[idx], self._mean_alpha(idx))
+    def _end_flights(self, idx: np.ndarray, episodes, crashed: np.ndarray, step: int) -> None:
+        """Flights of slots ``idx`` ended at ``step`` (``crashed``: terminated, not truncated)."""
+        if self.edge_on:
+            self.edge.close_interval(idx, self._int_reward[idx], crashed, self._mean_alpha(idx, step))
         for ep in episodes:
             u = int(ep["uav"])
             ep["llm_calls"] = int(self.flight_calls[u])
@@ -224,11 +220,10 @@ class CognitiveSwarmEnv:
             self.flight_latency_n,
             self._int_reward,
             self._int_alpha,
-            self._int_steps,
-            self._int_crash,
             self._have_interval,
         ):
             arr[idx] = 0
+        self._int_start[idx] = step
 
     def _patch_obs(self, obs) -> None:
         """Write newly applied weights into the α feature of the observation just returned."""
@@ -238,10 +233,10 @@ class CognitiveSwarmEnv:
                 obs[idx, self._alpha_slice] = np.asarray(self.env.weights)[idx]
             self._applied_idx = []
 
-    def _mean_alpha(self, idx) -> np.ndarray:
-        n = np.maximum(self._int_steps[idx], 1)[:, None]
-        a = self._int_alpha[idx] / n
-        empty = self._int_steps[idx] == 0
+    def _mean_alpha(self, idx, step: int) -> np.ndarray:
+        steps = step - self._int_start[idx]
+        a = self._int_alpha[idx] / np.maximum(steps, 1)[:, None]
+        empty = steps == 0
         if empty.any():
             a[empty] = np.asarray(self.env.weights)[np.asarray(idx)[empty]]
         return a
@@ -251,11 +246,15 @@ class CognitiveSwarmEnv:
         fails_before = self.totals["edge_failures"] + self.totals["haps_failures"]
         if step % self.n_llm == 0:
             everyone = np.arange(self.num_uavs)
-            if step > 0:
+            if step > 0 and self.edge_on:
+                # crashed flights closed their experience when they ended: no crash in these intervals
                 self.edge.close_interval(
-                    everyone, self._int_reward, self._int_crash, self._mean_alpha(everyone)
+                    everyone,
+                    self._int_reward,
+                    np.zeros(self.num_uavs, dtype=bool),
+                    self._mean_alpha(everyone, step),
                 )
-                self._have_interval = ~np.asarray(ended, dtype=bool) & (self._int_steps >= self.n_llm)
+                self._have_interval = ~np.asarray(ended, dtype=bool) & (step - self._int_start >= self.n_llm)
             snap = self.env.snapshot() if self.edge_on else None
             if self.edge_on:
                 busy = self.edge_sched.busy_mask(self.num_uavs)
@@ -269,8 +268,7 @@ class CognitiveSwarmEnv:
                     extra["llm_edge_calls"] = len(reqs)
             self._int_reward[:] = 0.0
             self._int_alpha[:] = 0.0
-            self._int_steps[:] = 0
-            self._int_crash[:] = False
+            self._int_start[:] = step
         if step % self.n_haps == 0:
             extra["haps_macro_step"] = True
             if self._haps_reward_n:
