@@ -142,6 +142,8 @@ def test_config_error_is_a_value_error_with_fields():
         (["train", "cognition.t_llm_s=0.6"], "T_LLM > t_edge"),
         (["train", "scenario.foo=1"], "scenario.foo"),
         (["train", "physics=warp"], "physics/warp"),
+        (["train", "+physics.warp_drive=1"], "physics.warp_drive"),
+        (["train", "physics.mass_kg=2.0"], "mass of the URDF"),
     ],
 )
 def test_cli_reports_bad_config_in_one_line_without_traceback(tmp_path, args, needle):

@@ -83,8 +83,15 @@ def precheck(argv: List[str], extra_overrides: Iterable[str] = ()) -> str | None
             if params:
                 extra = [f"{k}={v}" for k, v in params.items() if not any(o.startswith(f"{k}=") for o in base_jobs[0])]
                 jobs = _variants(base_jobs[0] + extra)
+        checked_physics: set[str] = set()
         for job in jobs:
-            compose(job)
+            cfg = compose(job)
+            physics_key = OmegaConf.to_yaml(cfg.physics)
+            if physics_key not in checked_physics:  # URDF vs physics.mass_kg (needs the sim layer)
+                from hetnet_uav.sim.airframe import Airframe
+
+                Airframe.from_config(cfg.physics)
+                checked_physics.add(physics_key)
     except ConfigError as exc:
         return str(exc)
     except Exception as exc:  # Hydra/OmegaConf composition errors

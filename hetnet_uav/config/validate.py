@@ -23,6 +23,10 @@ class ConfigError(UserError, ValueError):
 
 def _walk(schema: type, node: Any, prefix: str) -> Iterator[tuple[str, Any, dict, Any]]:
     """Yield (full_key, value, range metadata, field type) for every dataclass field."""
+    if isinstance(node, DictConfig):
+        known = {f.name for f in dataclasses.fields(schema)}
+        for extra in sorted(set(node.keys()) - known):  # e.g. added with Hydra's '+key=value'
+            raise ConfigError(f"{prefix}{extra}", node.get(extra), "no such key; known keys: " + ", ".join(sorted(known)))
     for f in dataclasses.fields(schema):
         key = f"{prefix}{f.name}"
         value = node.get(f.name) if isinstance(node, DictConfig) else getattr(node, f.name, None)
