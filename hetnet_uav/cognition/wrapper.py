@@ -22,6 +22,7 @@ step) and ``llm_failures_step``.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 import uuid
@@ -39,6 +40,7 @@ from .scheduler import BackgroundLoop, CallScheduler, Resolution, interval_steps
 from .transcript import TRANSCRIPT_NAME, TranscriptWriter, prompt_hash
 
 FAILURE_OUTCOMES = ("error", "late_dropped", "timeout")
+log = logging.getLogger("hetnet_uav.cognition")
 
 
 class CognitiveSwarmEnv:
@@ -234,11 +236,15 @@ class CognitiveSwarmEnv:
             self._applied_idx = []
 
     def _mean_alpha(self, idx, step: int) -> np.ndarray:
-        steps = step - self._int_start[idx]
-        a = self._int_alpha[idx] / np.maximum(steps, 1)[:, None]
+        """Time-averaged α (k, 3) of slots ``idx`` since their interval started (None: all)."""
+        start = self._int_start if idx is None else self._int_start[idx]
+        total = self._int_alpha if idx is None else self._int_alpha[idx]
+        steps = step - start
+        a = total / np.maximum(steps, 1)[:, None]
         empty = steps == 0
-        if empty.any():
-            a[empty] = np.asarray(self.env.weights)[np.asarray(idx)[empty]]
+        if empty.any():  # nothing accumulated yet: the weights in force
+            w = np.asarray(self.env.weights)
+            a[empty] = (w if idx is None else w[np.asarray(idx)])[empty]
         return a
 
     def _ticks(self, step: int, ended: np.ndarray) -> dict:
@@ -252,7 +258,7 @@ class CognitiveSwarmEnv:
                     everyone,
                     self._int_reward,
                     np.zeros(self.num_uavs, dtype=bool),
-                    self._mean_alpha(everyone, step),
+                    self._mean_alpha(None, step),
                 )
                 self._have_interval = ~np.asarray(ended, dtype=bool) & (step - self._int_start >= self.n_llm)
             snap = self.env.snapshot() if self.edge_on else None
@@ -321,6 +327,7 @@ class CognitiveSwarmEnv:
             if failed:
                 self.flight_failures[u] += 1
                 self.totals["edge_failures"] += 1
+                self._warn_failure("edge", r, outcome)
             if r.status == "apply":
                 self.flight_latency_sum_s[u] += (r.step - r.ticket.request_step) * self.dt_s
                 self.flight_latency_n[u] += 1
@@ -329,6 +336,25 @@ class CognitiveSwarmEnv:
             self.env.set_weights(np.asarray(ok_w), np.asarray(ok_idx, dtype=np.int64))
             self._applied_idx.extend(ok_idx)
             self.totals["edge_applied"] += len(ok_idx)
+
+    def _warn_failure(self, tier: str, r: Resolution, outcome: str) -> None:
+        """Log the 1st, 10th, 100th, ... failure of a tier (the run goes on, counting them)."""
+        n = self.totals[f"{tier}_failures"]
+        if n in (1, 10, 100) or n % 1000 == 0:
+            c = r.completion
+            detail = (c.error if c is not None and c.error else None) or outcome
+            text = "" if c is None or c.text is None else f"; answer {c.text[:80]!r}"
+            action = "the UAV keeps its last valid weights" if tier == "edge" else "all zones Idle"
+            log.warning(
+                "llm.%s: failure #%d (%s%s): %s. Check llm.%s.base_url and llm.%s.model if this repeats.",
+                tier,
+                n,
+                detail,
+                text,
+                action,
+                tier,
+                tier,
+            )
 
     def _apply_haps(self, resolutions: list[Resolution]) -> None:
         for r in resolutions:
@@ -346,6 +372,7 @@ class CognitiveSwarmEnv:
                 codes = None
             if codes is None:
                 self.totals["haps_failures"] += 1
+                self._warn_failure("haps", r, outcome)
                 codes = self.haps.fallback()
             else:
                 parsed_names = [DIRECTIVES[int(d)] for d in codes]
