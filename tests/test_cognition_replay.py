@@ -147,3 +147,33 @@ def test_replay_without_transcript_is_a_config_error():
         assert "\n" not in str(err.value)
     with pytest.raises(FileNotFoundError, match="llm.edge.transcript"):
         ReplayBackend("/nonexistent/llm_transcript.jsonl", "edge")
+
+
+def test_replay_on_the_real_env(tmp_path):
+    """Record a hier_llm run on SwarmEnv against the local server, replay it offline: the
+    α trajectory and the HAPS directives are identical."""
+    from hetnet_uav.config import compose
+    from hetnet_uav.env.core import SwarmEnv
+
+    def run(overrides, run_dir):
+        cfg = compose(["method=hier_llm", "scenario.num_uavs=4", "cognition.trigger=always", *overrides])
+        env = SwarmEnv(cfg)
+        w = CognitiveSwarmEnv(env, cfg, run_dir)
+        w.reset(seed=11)
+        rng = np.random.default_rng(5)
+        alphas, dirs = [], []
+        for _ in range(130):
+            info = w.step(env.join_action(rng.integers(0, env.num_primitives, 4), env.serving))[4]
+            alphas.append(np.array(env.weights))
+            dirs.append(info["haps_directives"])
+        w.close()
+        return np.array(alphas), np.array(dirs), w.totals
+
+    with FakeChatServer(_varied_responder) as server:
+        rec_a, rec_d, rec_t = run(["llm=openai", f"llm.edge.base_url={server.base_url}",
+                                   f"llm.haps.base_url={server.base_url}", "llm.edge.max_retries=0"], tmp_path / "rec")
+    rep_a, rep_d, rep_t = run(["llm=replay", f"llm.edge.transcript={tmp_path / 'rec' / 'llm_transcript.jsonl'}"],
+                              tmp_path / "rep")
+    assert rec_t["edge_calls"] == 28 and rec_t["edge_failures"] == rep_t["edge_failures"]
+    np.testing.assert_array_equal(rep_a, rec_a)
+    np.testing.assert_array_equal(rep_d, rec_d)
