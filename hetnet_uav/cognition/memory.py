@@ -32,6 +32,7 @@ class FewShotMemory:
         self.num_uavs, self.capacity, self.kin_dim = int(num_uavs), int(capacity), int(kin_dim)
         m, c = self.num_uavs, self.capacity
         self.kin = np.zeros((m, c, kin_dim))
+        self.kin_sq = np.zeros((m, c))  # |kin|^2, for distances by one batched matmul
         self.neighbour_zone = np.zeros((m, c), dtype=np.int8)
         self.link_state = np.zeros((m, c), dtype=np.int8)
         self.target_state = np.zeros((m, c), dtype=np.int8)
@@ -39,6 +40,7 @@ class FewShotMemory:
         self.outcome = np.full((m, c), np.nan)
         self.success = np.zeros((m, c), dtype=bool)
         self.valid = np.zeros((m, c), dtype=bool)  # closed experiences
+        self.usable = np.zeros((m, c), dtype=bool)  # valid & success: retrievable
         self.count = np.zeros(m, dtype=np.int64)  # experiences ever opened
         self._open_slot = np.full(m, -1, dtype=np.int64)  # slot awaiting its outcome
 
@@ -55,7 +57,10 @@ class FewShotMemory:
         if idx.size == 0:
             return
         slot = self.count[idx] % self.capacity
+        kin = np.asarray(kin, dtype=float)
         self.kin[idx, slot] = kin
+        self.kin_sq[idx, slot] = np.einsum("kd,kd->k", kin, kin)
+        self.usable[idx, slot] = False
         self.neighbour_zone[idx, slot] = neighbour_zone
         self.link_state[idx, slot] = link_state
         self.target_state[idx, slot] = target_state
@@ -87,6 +92,7 @@ class FewShotMemory:
         self.weights[idx, slot] = np.asarray(weights, dtype=float)[has]
         self.success[idx, slot] = (~np.asarray(crashed, dtype=bool)[has]) & (out >= rho_thresh)
         self.valid[idx, slot] = True
+        self.usable[idx, slot] = self.success[idx, slot]
         self._open_slot[idx] = -1
 
     def abandon_open(self) -> None:
@@ -104,20 +110,27 @@ class FewShotMemory:
         k = min(int(k), self.capacity)
         if r == 0 or k <= 0:
             return np.zeros((r, 0), dtype=np.int64), np.zeros((r, 0), dtype=bool)
-        diff = self.kin[idx] - np.asarray(kin, dtype=float)[:, None, :]
-        dist = np.einsum("rcd,rcd->rc", diff, diff)
-        usable = self.valid[idx] & self.success[idx]
-        dist = np.where(usable, dist, np.inf)
+        q = np.asarray(kin, dtype=float)
+        full = r == self.num_uavs and bool((idx == np.arange(r)).all())
+        kin_m, kin_sq, usable = (
+            (self.kin, self.kin_sq, self.usable)
+            if full
+            else (self.kin[idx], self.kin_sq[idx], self.usable[idx])
+        )
+        # |a - q|^2 = |a|^2 - 2 a.q + |q|^2 (one batched matmul instead of an (R, C, D) difference)
+        dist = kin_sq - 2.0 * np.matmul(kin_m, q[:, :, None])[:, :, 0] + np.einsum("rd,rd->r", q, q)[:, None]
+        dist[~usable] = np.inf
+        rows = np.arange(r)[:, None]
         if k < self.capacity:
             part = np.argpartition(dist, k - 1, axis=1)[:, :k]
         else:
-            part = np.broadcast_to(np.arange(self.capacity), (r, self.capacity)).copy()
-        part_d = np.take_along_axis(dist, part, axis=1)
+            part = np.broadcast_to(np.arange(self.capacity), (r, self.capacity))
+        part_d = dist[rows, part]
         order = np.argsort(part_d, axis=1, kind="stable")
-        slots = np.take_along_axis(part, order, axis=1)
-        found = np.isfinite(np.take_along_axis(part_d, order, axis=1))
+        slots = part[rows, order]
+        found = np.isfinite(part_d[rows, order])
         return slots, found
 
     def num_successful(self) -> np.ndarray:
         """(M,) successful experiences stored per UAV."""
-        return (self.valid & self.success).sum(axis=1)
+        return self.usable.sum(axis=1)
