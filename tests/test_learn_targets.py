@@ -137,8 +137,9 @@ def test_envelope_target_without_double_q_selects_with_target_network():
     np.testing.assert_allclose(y[0, 0], _hand_envelope(r[0], 0.0, prefs[0], prefs, q_tgt, q_tgt), rtol=1e-6)
 
 
-def test_envelope_homotopy_loss_parts():
-    model = _linear_model(EnvelopeMORL)
+@pytest.mark.parametrize("vector_loss", ["mse", "huber"])
+def test_envelope_homotopy_loss_parts(vector_loss):
+    model = _linear_model(EnvelopeMORL, vector_loss=vector_loss)
     prefs = th.tensor([[0.5, 0.5, 0.0]])
     q_tab = np.zeros((1, 4, 3))
     q_tab[0, 1] = [1.0, 2.0, 0.0]
@@ -153,7 +154,9 @@ def test_envelope_homotopy_loss_parts():
                             reward_vectors=r, dones=th.zeros(1, 1))
     # Target: argmax over a of 0.5*q0 + 0.5*q1 -> a1 = [1,2,0]; y = r + gamma [1,2,0]; Q(s, a0) = 0.
     y = np.array([1.0 + GAMMA, 2.0 * GAMMA, -1.0])
-    l_a = float(np.sum(y ** 2))
+    err = np.abs(y)
+    huber = np.where(err < 1.0, 0.5 * err ** 2, err - 0.5)
+    l_a = float(np.sum(y ** 2)) if vector_loss == "mse" else float(np.sum(huber))
     l_b = abs(float(np.dot([0.5, 0.5, 0.0], y)))
     for lam in (0.0, 0.3, 1.0):
         loss, la, lb = model.loss(batch, prefs, lam)

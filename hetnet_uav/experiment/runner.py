@@ -100,7 +100,6 @@ def run_experiment(cfg, run_dir: str | os.PathLike) -> dict:
 
     env = build_env(cfg, path)
     vec = build_vec_env(env)
-    vec.seed(_resume_seed(cfg, state.resumes + int(resume)))
     if resume:
         model = load_learner(cfg, checkpointer.model_path, vec_env=vec, run_dir=path)
         if checkpointer.save_replay_buffer and checkpointer.replay_path.is_file():
@@ -109,12 +108,17 @@ def run_experiment(cfg, run_dir: str | os.PathLike) -> dict:
         state.resumes += 1
     else:
         model = make_learner(cfg, vec, run_dir=path)
+    vec.seed(_resume_seed(cfg, state.resumes))  # after the model: SB3 seeds the env with cfg.seed on setup
 
     clock = RunClock(cfg.scenario.num_uavs, env.dt_s)
     node_names = list(getattr(env, "node_names", []))
-    ep_rec = EpisodeRecorder(path / "episodes.csv", run_meta(cfg, path, "train"),
-                             keep_rows=state.episodes_rows if resume else None)
-    steps_tab = CsvTable(path / "steps.csv", steps_columns(node_names), keep_rows=state.steps_rows if resume else None)
+    try:
+        ep_rec = EpisodeRecorder(path / "episodes.csv", run_meta(cfg, path, "train"),
+                                 keep_rows=state.episodes_rows if resume else None)
+        steps_tab = CsvTable(path / "steps.csv", steps_columns(node_names),
+                             keep_rows=state.steps_rows if resume else None)
+    except (OSError, ValueError) as exc:
+        raise RunError(f"cannot resume the CSVs of {path}: {exc}") from exc
     stats = RunningStats()
     stats.episodes = ep_rec.rows
     total = int(tc.total_uav_steps)

@@ -10,7 +10,7 @@ A preference-conditioned vector Q-network ``Q(s, w) in R^{|A| x K}`` (K = 3 obje
 where W is the set of ``num_sample_weights`` preferences sampled for this update and
 ``w`` the preference the transition is paired with (every transition is paired with every
 w in W). The loss is the homotopy ``(1 - lam) L_A + lam L_B`` of the vector loss
-``L_A = mean ||y - Q(s, a, w)||^2`` and the scalarized loss ``L_B = mean |w.y - w.Q(s, a, w)|``;
+``L_A = mean ||y - Q(s, a, w)||^2`` (or its Huber form, ``vector_loss``) and the scalarized loss ``L_B = mean |w.y - w.Q(s, a, w)|``;
 ``lam`` is annealed linearly from ``homotopy_initial`` to ``homotopy_final`` over the first
 ``homotopy_fraction`` of training.
 
@@ -36,6 +36,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
 from stable_baselines3.dqn.policies import DQNPolicy
 from torch import nn
+from torch.nn import functional as F
 
 from .exploration import epsilon_greedy
 
@@ -213,6 +214,8 @@ class EnvelopeMORL(DQN):
     :param homotopy_initial, homotopy_final, homotopy_fraction: the lambda schedule of the
         homotopy loss, linear over that fraction of ``total_timesteps``.
     :param double_q: pick ``(a*, w*)`` with the online network (True) or the target one.
+    :param vector_loss: ``"huber"`` (smooth-L1 per objective, as SB3's DQN) or ``"mse"``
+        (Yang et al.'s squared norm) for L_A.
     :param train_preferences: ``"sample"`` (each UAV flight draws a preference, Yang et al.)
         or ``"fixed"`` (act with ``eval_weights`` while training too).
     Remaining arguments are SB3 DQN's.
@@ -224,10 +227,13 @@ class EnvelopeMORL(DQN):
     def __init__(self, policy, env, *, reward_dim: int = 3, eval_weights: Sequence[float] | None = None,
                  num_sample_weights: int = 4, homotopy_initial: float = 0.0, homotopy_final: float = 1.0,
                  homotopy_fraction: float = 0.5, double_q: bool = True, train_preferences: str = "sample",
-                 reward_key: str = "reward_vector", policy_kwargs: dict | None = None, _init_setup_model: bool = True,
+                 vector_loss: str = "huber", reward_key: str = "reward_vector", policy_kwargs: dict | None = None, _init_setup_model: bool = True,
                  **kwargs):
         if num_sample_weights < 1:
             raise ValueError(f"num_sample_weights={num_sample_weights} must be >= 1")
+        if vector_loss not in ("huber", "mse"):
+            raise ValueError(f"vector_loss={vector_loss!r}; allowed: 'huber', 'mse'")
+        self.vector_loss = vector_loss
         if train_preferences not in ("sample", "fixed"):
             raise ValueError(f"train_preferences={train_preferences!r}; allowed: 'sample', 'fixed'")
         for name, v in (("homotopy_initial", homotopy_initial), ("homotopy_final", homotopy_final),
@@ -327,7 +333,10 @@ class EnvelopeMORL(DQN):
         act = replay_data.actions.long().repeat_interleave(n_w, dim=0)  # (B*J, 1)
         q = self.q_net(obs_rep, w_rep)  # (B*J, A, K)
         q_sa = th.gather(q, 1, act.unsqueeze(-1).expand(-1, 1, k)).squeeze(1)  # (B*J, K)
-        loss_a = ((target - q_sa) ** 2).sum(dim=1).mean()
+        if self.vector_loss == "huber":  # per objective, summed: robust to the -100 crash component
+            loss_a = F.smooth_l1_loss(q_sa, target, reduction="none").sum(dim=1).mean()
+        else:
+            loss_a = ((target - q_sa) ** 2).sum(dim=1).mean()
         loss_b = (w_rep * (target - q_sa)).sum(dim=1).abs().mean()
         return (1.0 - lam) * loss_a + lam * loss_b, loss_a, loss_b
 

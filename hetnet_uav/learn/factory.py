@@ -58,6 +58,7 @@ def envelope_kwargs(cfg) -> dict:
         homotopy_fraction=float(lc.homotopy_fraction),
         double_q=bool(lc.get("double_q", True)),
         train_preferences=str(lc.get("train_preferences", "sample")),
+        vector_loss=str(lc.get("vector_loss", "huber")),
     )
 
 
