@@ -105,6 +105,10 @@ def sim_speed(num_uavs: int, sim_seconds: float, server_latency_s: float = 0.6, 
     }
 
 
+def _rec(bench: str, backend: str, m: int, value: float, unit: str) -> dict:
+    return {"bench": bench, "backend": backend, "num_uavs": m, "value": float(value), "unit": unit}
+
+
 def run(num_uavs=(30,), quick: bool = False, server_latency_s: float = 0.6, **options) -> list[dict]:
     """Records ``{"bench", "backend", "num_uavs", "value", "unit"}`` (see module doc)."""
     sizes = [num_uavs] if isinstance(num_uavs, int) else list(num_uavs)
@@ -114,52 +118,13 @@ def run(num_uavs=(30,), quick: bool = False, server_latency_s: float = 0.6, **op
     for m in sizes:
         for trig in ("threshold", "always"):
             r = overhead(m, steps, trig)
-            out.append(
-                {
-                    "bench": f"cognition_overhead_{trig}",
-                    "backend": "rule",
-                    "num_uavs": m,
-                    "value": r["percent"],
-                    "unit": "% of env step",
-                }
-            )
-            out.append(
-                {
-                    "bench": f"cognition_us_per_step_{trig}",
-                    "backend": "rule",
-                    "num_uavs": m,
-                    "value": r["cog_us_per_step"],
-                    "unit": "us/step",
-                }
-            )
-            out.append(
-                {
-                    "bench": f"env_us_per_step_{trig}",
-                    "backend": "rule",
-                    "num_uavs": m,
-                    "value": r["env_us_per_step"],
-                    "unit": "us/step",
-                }
-            )
+            out.append(_rec(f"cognition_overhead_{trig}", "rule", m, r["percent"], "% of env step"))
+            out.append(_rec(f"cognition_us_per_step_{trig}", "rule", m, r["cog_us_per_step"], "us/step"))
+            out.append(_rec(f"env_us_per_step_{trig}", "rule", m, r["env_us_per_step"], "us/step"))
         s = sim_speed(m, sim_s, server_latency_s)
-        out.append(
-            {
-                "bench": "sim_speed",
-                "backend": "openai",
-                "num_uavs": m,
-                "value": s["sim_s_per_wall_s"],
-                "unit": f"sim s / wall s (server latency {server_latency_s} s)",
-            }
-        )
-        out.append(
-            {
-                "bench": "max_in_flight",
-                "backend": "openai",
-                "num_uavs": m,
-                "value": float(s["max_in_flight"]),
-                "unit": "concurrent requests at the server",
-            }
-        )
+        out.append(_rec("sim_speed", "openai", m, s["sim_s_per_wall_s"],
+                        f"sim s / wall s (server latency {server_latency_s} s)"))
+        out.append(_rec("max_in_flight", "openai", m, s["max_in_flight"], "requests in flight at the server"))
     return out
 
 
