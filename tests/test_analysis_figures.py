@@ -215,6 +215,18 @@ def test_failed_and_missing_jobs_are_named_and_the_rest_is_drawn(tmp_path):
     assert table.set_index("method").loc["hier_llm", "n_failed"] == 2
 
 
+def test_empty_eval_csv_is_incomplete_unless_the_job_completed(tmp_path):
+    kw = dict(method="ddqn", seed=0, num_uavs=20, num_tbs=4)
+    header_only = episode_table({"comm_reward": [1.0]}, phase="eval", **kw).iloc[:0]
+    write_run(tmp_path / "killed", eval=header_only, status=None, **kw)
+    write_run(tmp_path / "done", eval=header_only, status="completed", **{**kw, "seed": 1})
+    write_run(tmp_path / "stopped", eval=None, status="interrupted", **{**kw, "seed": 2})
+    status = {r.name: (r.status, r.reason) for r in load_runs(tmp_path).runs}
+    assert status["killed"][0] == "incomplete" and "no rows yet" in status["killed"][1]
+    assert status["done"][0] == "failed" and "eval_duration_s" in status["done"][1]
+    assert status["stopped"][0] == "incomplete" and "interrupted" in status["stopped"][1]
+
+
 def test_duplicate_seed_counts_once(tmp_path):
     kw = dict(method="ddqn", seed=0, num_uavs=20, num_tbs=4)
     for name, value in (("a", 1.0), ("b", 3.0)):

@@ -285,6 +285,9 @@ def _read_tables(record: RunRecord) -> None:
         record.status = "failed"
         record.reason = f"job failed: {error or 'see the job log'} ({n_train} training episodes written)"
         return
+    if status == "interrupted":
+        record.status, record.reason = "incomplete", f"job interrupted ({n_train} training episodes; resume=true continues it)"
+        return
     if not eval_path.is_file():
         record.status = "failed" if status == "completed" else "incomplete"
         record.reason = (f"no eval.csv (job {status or 'still running or killed'}; "
@@ -300,7 +303,10 @@ def _read_tables(record: RunRecord) -> None:
             record.status, record.reason = "failed", f"{label} lacks columns {', '.join(absent)}"
             return
     if record.eval.empty:
-        record.status, record.reason = "failed", "eval.csv has no rows (no evaluation episode finished)"
+        if status == "completed":
+            record.status, record.reason = "failed", "eval.csv has no rows (no evaluation flight ended within train.eval_duration_s)"
+        else:  # the runner writes the header first: evaluation still running, or the job was killed
+            record.status, record.reason = "incomplete", "eval.csv has no rows yet (evaluation still running or killed)"
         return
     if not record.episodes.empty:
         record.episodes = record.episodes.sort_values("episode", kind="stable").reset_index(drop=True)
