@@ -117,6 +117,7 @@ def test_every_group_option_composes():
         ("cognition.t_haps_s=2.0", "cognition.t_haps_s", "t_cloud"),
         ("radio.tbs.layout=hexagon", "radio.tbs.layout", "one of"),
         ("scenario.airspace_size_m=[1000,1000]", "scenario.airspace_size_m", "3 elements"),
+        ("llm=replay", "llm.edge.transcript", "llm_transcript.jsonl"),
     ],
 )
 def test_invalid_values_fail_in_one_line_naming_field_and_range(override, field, allowed):

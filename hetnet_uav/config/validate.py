@@ -107,6 +107,10 @@ def validate_config(cfg: DictConfig) -> DictConfig:
         )
     if s.t_max_s < p.dt_s:
         raise ConfigError("scenario.t_max_s", s.t_max_s, f">= physics.dt_s = {p.dt_s}")
+    for tier in ("edge", "haps"):
+        llm = cfg.llm[tier]
+        if llm.backend == "replay" and not llm.get("transcript"):
+            raise ConfigError(f"llm.{tier}.transcript", None, "the path of a recorded llm_transcript.jsonl (backend replay)")
     if cfg.learner.exploration_final_eps > cfg.learner.exploration_initial_eps:
         raise ConfigError(
             "learner.exploration_final_eps", cfg.learner.exploration_final_eps,
