@@ -3,7 +3,7 @@
 #
 #   scripts/reproduce_paper.sh [quick|paper] [OUT_DIR]
 #
-#   quick  small budgets, 2 seeds, a subset of the B and M points: <= 30 min on 2 cores
+#   quick  small budgets, 3 seeds, a subset of the B and M points: <= 30 min on 2 cores
 #   paper  train=paper, 3 seeds, B = 0..8 and M = 5..30 as in the paper (days on 2 cores;
 #          use LAUNCHER=ray_cluster or LAUNCHER=slurm on a cluster)
 #
@@ -24,12 +24,14 @@ extra=(${EXTRA:-})
 
 case "${profile}" in
   quick)
-    # Budgets measured on the 2-core CI machine (see README): 2 seeds; 3 extra B and M values.
-    seeds="0,1"
+    # Budgets measured on the 2-core machine (see README): 3 seeds (with 2, the t quantile
+    # 12.7 makes every band useless), 3 extra B and M values; eval lasts 2 T_max so that
+    # flights surviving to T_max are in eval.csv, not only crashes.
+    seeds="0,1,2"
     tbs_values="0,2,8"
     uav_values="5,10,30"
-    budget=(train=quick train.total_uav_steps=24000 train.eval_seeds=[1000] train.eval_duration_s=30
-            train.checkpoint_every_uav_steps=24000 train.tensorboard=false train.progress=log)
+    budget=(train=quick train.total_uav_steps=40000 train.eval_seeds=[1000] train.eval_duration_s=120
+            train.checkpoint_every_uav_steps=40000 train.tensorboard=false train.progress=log)
     ;;
   paper)
     seeds="0,1,2"

@@ -51,8 +51,8 @@ def method_label(method: str) -> str:
     return METHOD_LABELS.get(method, method)
 
 
-def auto_window(lengths: Iterable[int], fraction: float = 0.05, maximum: int = 200) -> int:
-    """Default smoothing window: 5 % of the shortest curve, between 1 and ``maximum`` episodes."""
+def auto_window(lengths: Iterable[int], fraction: float = 0.10, maximum: int = 200) -> int:
+    """Default smoothing window: 10 % of the shortest curve, between 1 and ``maximum`` episodes."""
     lengths = [int(n) for n in lengths if int(n) > 0]
     if not lengths:
         return 1

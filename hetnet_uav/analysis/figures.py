@@ -139,7 +139,7 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
 
     Args:
         smoothing_window: moving-average window of the training curves [UAV-episodes];
-            None = 5 % of the shortest curve (see :func:`aggregate.auto_window`).
+            None = 10 % of the shortest curve (see :func:`aggregate.auto_window`).
         reference_uavs, reference_tbs: the setting of the training curves (paper: M = 20,
             B = 4), the M of Fig. 3c and the B of Fig. 3d; when absent from the data, the
             most common value is used and named in the title.
@@ -201,7 +201,7 @@ def make_figures(dirs: Sequence[os.PathLike | str] | os.PathLike | str, out_dir:
         dirs: run directories, multirun directories, or folders above them.
         out_dir: where to write; default ``<first dir>/figures``.
         smoothing_window: moving-average window of the training curves [UAV-episodes]
-            (None: 5 % of the shortest curve).
+            (None: 10 % of the shortest curve).
         reference_uavs, reference_tbs: see :func:`draw_figures`.
         formats: image formats, each written as ``<name>.<format>``.
 
