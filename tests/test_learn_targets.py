@@ -177,3 +177,16 @@ def test_envelope_replay_buffer_stores_reward_vectors():
     np.testing.assert_allclose(buf.rewards[0], stored @ np.array([0.6, 0.2, 0.2]), rtol=1e-6)
     with pytest.raises(KeyError, match="reward_vector"):
         buf.add(obs, nxt, np.zeros(3, int), r, d, [{} for _ in range(3)])
+
+
+def test_envelope_update_preferences_on_the_simplex_and_include_alpha():
+    model = _linear_model(EnvelopeMORL, eval_weights=[0.6, 0.3, 0.1], num_sample_weights=5)
+    for _ in range(20):
+        w = model.update_preferences()
+        assert w.shape == (5, 3) and (w >= 0).all()
+        np.testing.assert_allclose(w.sum(axis=1), 1.0, rtol=1e-5)
+        np.testing.assert_allclose(w[0], [0.6, 0.3, 0.1], rtol=1e-6)
+    model.include_eval_weights = False
+    firsts = np.stack([model.update_preferences()[0] for _ in range(200)])
+    # Uniform on the simplex (Dirichlet(1,1,1)): each coordinate has mean 1/3.
+    np.testing.assert_allclose(firsts.mean(axis=0), 1 / 3, atol=0.06)

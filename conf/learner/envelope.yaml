@@ -11,3 +11,4 @@ homotopy_fraction: 0.5
 double_q: true               # online network picks (a', w'), target network evaluates
 train_preferences: sample    # each UAV flight acts with w ~ uniform on the simplex (Yang et al.)
 vector_loss: huber           # L_A per objective: huber (as SB3's DQN) or mse (Yang et al.'s squared norm)
+include_eval_weights: true   # alpha is one of the num_sample_weights preferences of every update

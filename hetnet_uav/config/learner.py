@@ -33,4 +33,5 @@ class LearnerConfig:
     homotopy_fraction: float = bounded(0.5, ge=0.0, le=1.0)
     double_q: bool = True  # envelope target: online net picks (a', w'), target net evaluates
     vector_loss: str = bounded("huber", choices=["huber", "mse"])  # envelope L_A: smooth-L1 or squared
+    include_eval_weights: bool = True  # envelope: alpha is one of the N_w preferences of every update
     train_preferences: str = bounded("sample", choices=["sample", "fixed"])  # per-flight w ~ U(simplex), or alpha

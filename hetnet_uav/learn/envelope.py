@@ -216,6 +216,8 @@ class EnvelopeMORL(DQN):
     :param double_q: pick ``(a*, w*)`` with the online network (True) or the target one.
     :param vector_loss: ``"huber"`` (smooth-L1 per objective, as SB3's DQN) or ``"mse"``
         (Yang et al.'s squared norm) for L_A.
+    :param include_eval_weights: make ``eval_weights`` one of the N_w preferences of every update
+        (so Q(s, alpha) of the evaluated policy is trained directly, not only by generalization).
     :param train_preferences: ``"sample"`` (each UAV flight draws a preference, Yang et al.)
         or ``"fixed"`` (act with ``eval_weights`` while training too).
     Remaining arguments are SB3 DQN's.
@@ -227,13 +229,14 @@ class EnvelopeMORL(DQN):
     def __init__(self, policy, env, *, reward_dim: int = 3, eval_weights: Sequence[float] | None = None,
                  num_sample_weights: int = 4, homotopy_initial: float = 0.0, homotopy_final: float = 1.0,
                  homotopy_fraction: float = 0.5, double_q: bool = True, train_preferences: str = "sample",
-                 vector_loss: str = "huber", reward_key: str = "reward_vector", policy_kwargs: dict | None = None, _init_setup_model: bool = True,
+                 vector_loss: str = "huber", include_eval_weights: bool = True, reward_key: str = "reward_vector", policy_kwargs: dict | None = None, _init_setup_model: bool = True,
                  **kwargs):
         if num_sample_weights < 1:
             raise ValueError(f"num_sample_weights={num_sample_weights} must be >= 1")
         if vector_loss not in ("huber", "mse"):
             raise ValueError(f"vector_loss={vector_loss!r}; allowed: 'huber', 'mse'")
         self.vector_loss = vector_loss
+        self.include_eval_weights = bool(include_eval_weights)
         if train_preferences not in ("sample", "fixed"):
             raise ValueError(f"train_preferences={train_preferences!r}; allowed: 'sample', 'fixed'")
         for name, v in (("homotopy_initial", homotopy_initial), ("homotopy_final", homotopy_final),
@@ -313,6 +316,14 @@ class EnvelopeMORL(DQN):
         self.homotopy_lambda = self.homotopy_initial + frac * (self.homotopy_final - self.homotopy_initial)
         return self.homotopy_lambda
 
+    def update_preferences(self) -> np.ndarray:
+        """The preferences W ``(N_w, K)`` of one update: uniform on the simplex, the first one
+        replaced by ``eval_weights`` if ``include_eval_weights``."""
+        w = sample_simplex(self._pref_rng, self.num_sample_weights, self.reward_dim)
+        if self.include_eval_weights:
+            w[0] = np.asarray(self.policy.eval_weights, dtype=np.float32)
+        return w
+
     def compute_target(self, replay_data: MOReplayBufferSamples, weights: th.Tensor) -> th.Tensor:
         """Envelope targets ``(B, J, K)`` for a batch and preferences ``weights (J, K)`` (no gradient)."""
         obs = replay_data.next_observations
@@ -347,7 +358,7 @@ class EnvelopeMORL(DQN):
         losses, la, lb = [], [], []
         for _ in range(gradient_steps):
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            w = th.as_tensor(sample_simplex(self._pref_rng, self.num_sample_weights, self.reward_dim), device=self.device)
+            w = th.as_tensor(self.update_preferences(), device=self.device)
             loss, loss_a, loss_b = self.loss(replay_data, w, lam)
             self.policy.optimizer.zero_grad()
             loss.backward()

@@ -59,6 +59,7 @@ def envelope_kwargs(cfg) -> dict:
         double_q=bool(lc.get("double_q", True)),
         train_preferences=str(lc.get("train_preferences", "sample")),
         vector_loss=str(lc.get("vector_loss", "huber")),
+        include_eval_weights=bool(lc.get("include_eval_weights", True)),
     )
 
 
