@@ -92,9 +92,7 @@ def plot_training_curves(curves: pd.DataFrame, ylabel: str, title: str) -> Figur
     window = int(curves["window"].iloc[0]) if len(curves) else 1
     ax.set_xlabel("UAV-episode (index in order of ending)")
     ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.text(0.01, 0.01, f"moving average over {window} UAV-episodes; band: 95 % CI over seeds",
-            transform=ax.transAxes, fontsize=7, color="0.35", va="bottom")
+    ax.set_title(f"{title}\nmoving average over {window} UAV-episodes; band: 95 % CI over seeds", fontsize=9)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     return fig
@@ -122,12 +120,10 @@ def plot_sweep(agg: pd.DataFrame, x: str, xlabel: str, ylabel: str, title: str) 
                 ax.errorbar(xs, mean, yerr=half, color=st["color"], capsize=4, lw=1, gid=f"{method}_ci")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
+    ax.set_title(f"{title}\nevaluation (greedy policy); band: 95 % CI over seeds", fontsize=9)
     values = sorted(agg[x].unique())
     if values:
         ax.set_xticks(values)
-    ax.text(0.01, 0.01, "evaluation (greedy policy); band: 95 % CI over seeds", transform=ax.transAxes,
-            fontsize=7, color="0.35", va="bottom")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     return fig
