@@ -98,6 +98,8 @@ def _wrap_task(command: str, fn: Callable) -> Callable:
             if not (exc.name or "").startswith("hetnet_uav"):
                 raise SystemExit(_report(exc, command))
             _err(f"uav-hier {command}: not built yet (needs {exc.name})")
+            if command == "train":
+                status_file.write_text(json.dumps({"status": "failed", "error": f"needs {exc.name}"}))
             raise SystemExit(EXIT_NOT_BUILT)
         except Exception as exc:  # noqa: BLE001 - the CLI boundary: one line, never a traceback
             code = _report(exc, command)
@@ -130,6 +132,8 @@ def _run_hydra(command: str, argv: List[str], fn: Callable, extra: List[str] | N
         app()
     except SystemExit as exc:
         return int(exc.code or 0) if not isinstance(exc.code, str) else 1
+    except Exception as exc:  # noqa: BLE001 - Hydra's own argument errors, e.g. -m with --cfg
+        return _report(exc, command)
     return 0
 
 
