@@ -20,9 +20,14 @@ from __future__ import annotations
 import numpy as np
 import torch as th
 from stable_baselines3 import DQN
+from stable_baselines3.dqn.policies import DQNPolicy
 from torch.nn import functional as F
 
-from .exploration import epsilon_greedy
+from .exploration import CachedModeMixin, as_obs_batch, epsilon_greedy
+
+
+class DDQNPolicy(CachedModeMixin, DQNPolicy):
+    """SB3's ``DQNPolicy`` (MLP Q-network + target network) with a cached training mode."""
 
 
 def double_dqn_target(
@@ -53,10 +58,20 @@ class DoubleDQN(DQN):
     same replay buffer.
     """
 
+    policy_aliases = {"MlpPolicy": DDQNPolicy}  # type: ignore[assignment]
+
+    def greedy_actions(self, observation) -> np.ndarray:
+        """``argmax_a Q_online(s, a)`` for ``observation (n, D)`` or ``(D,)`` (fast path of SB3's predict)."""
+        obs, single = as_obs_batch(observation, self.observation_space.shape[0])
+        self.policy.set_training_mode(False)
+        with th.no_grad():
+            action = self.q_net(th.as_tensor(obs, device=self.device)).argmax(dim=1).cpu().numpy()
+        return action[0] if single else action
+
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         """Greedy actions ``(n,)``; with ``deterministic=False`` each slot explores with
         probability ``exploration_rate`` on its own (SB3 draws one coin per batch)."""
-        action, state = self.policy.predict(observation, state, episode_start, deterministic=True)
+        action = self.greedy_actions(observation)
         if not deterministic:
             action = epsilon_greedy(action, self.exploration_rate, int(self.action_space.n))
         return action, state

@@ -38,7 +38,7 @@ from stable_baselines3.dqn.policies import DQNPolicy
 from torch import nn
 from torch.nn import functional as F
 
-from .exploration import epsilon_greedy
+from .exploration import CachedModeMixin, as_obs_batch, epsilon_greedy
 
 
 # ----------------------------------------------------------------------------- replay buffer
@@ -130,7 +130,7 @@ class VectorQNetwork(BasePolicy):
         return data
 
 
-class EnvelopePolicy(DQNPolicy):
+class EnvelopePolicy(CachedModeMixin, DQNPolicy):
     """DQN policy whose two networks are :class:`VectorQNetwork`; acts greedily on ``w . Q(s, w)``.
 
     :param reward_dim: K objectives.
@@ -282,16 +282,15 @@ class EnvelopeMORL(DQN):
 
         With ``deterministic=False`` each slot explores with probability ``exploration_rate``.
         """
-        if weights is None:
-            action, state = self.policy.predict(observation, state, episode_start, deterministic=True)
-        else:
-            self.policy.set_training_mode(False)
-            obs_t, vectorized = self.policy.obs_to_tensor(observation)
-            w_t = th.as_tensor(np.asarray(weights, np.float32), device=self.device).reshape(-1, self.reward_dim)
-            with th.no_grad():
-                action = self.policy.greedy_actions(obs_t, w_t.expand(obs_t.shape[0], -1)).cpu().numpy()
-            if not vectorized:
-                action = action.squeeze(0)
+        obs, single = as_obs_batch(observation, self.observation_space.shape[0])
+        w = self.policy.eval_weights if weights is None else weights
+        w_t = th.as_tensor(np.asarray(w, np.float32), device=self.device).reshape(-1, self.reward_dim)
+        self.policy.set_training_mode(False)
+        with th.no_grad():
+            obs_t = th.as_tensor(obs, device=self.device)
+            action = self.policy.greedy_actions(obs_t, w_t.expand(obs_t.shape[0], -1)).cpu().numpy()
+        if single:
+            action = action[0]
         if not deterministic:
             action = epsilon_greedy(action, self.exploration_rate, int(self.action_space.n))
         return action, state

@@ -24,3 +24,24 @@ def epsilon_greedy(greedy: np.ndarray, epsilon: float, n_actions: int) -> np.nda
     if explore.any():
         greedy[explore] = np.random.randint(n_actions, size=int(explore.sum()))
     return greedy
+
+
+class CachedModeMixin:
+    """``set_training_mode`` that returns at once when the mode does not change.
+
+    SB3 calls it on every ``predict`` and every ``train``; walking the module tree each time
+    costs ~0.4 ms, as much as a 20-UAV env step.
+    """
+
+    def set_training_mode(self, mode: bool) -> None:
+        if getattr(self, "_cached_mode", None) is mode:
+            return
+        super().set_training_mode(mode)  # type: ignore[misc]
+        self._cached_mode = mode
+
+
+def as_obs_batch(observation, obs_dim: int) -> tuple[np.ndarray, bool]:
+    """``(n, obs_dim)`` float32 array and whether the input was one observation ``(obs_dim,)``."""
+    obs = np.asarray(observation, dtype=np.float32)
+    single = obs.ndim == 1
+    return obs.reshape(-1, obs_dim), single
