@@ -36,6 +36,7 @@ class SwarmEnv:
 
     def __init__(self, cfg, swarm=None, network=None):
         self.cfg = cfg
+        self._d_safe_m = float(cfg.scenario.d_safe_m)  # cached: OmegaConf access costs ~µs per call
         sc = cfg.scenario
         self.num_uavs = int(sc.num_uavs)
         self.dt_s = float(cfg.physics.dt_s)
@@ -267,7 +268,7 @@ class SwarmEnv:
         tgt = np.asarray(sw.target_m, dtype=np.float64)
         k = max(1, self.obs_builder.k)
         nb_idx, nb_dist, nb_mask = nearest_neighbours(pos, k, self.obs_builder.range_m)
-        zone = self.zone_of_uav()
+        zone = self._zone if self._zone is not None else self.zone_of_uav()  # set by the last _observe
         return {
             "sim_time_s": self.sim_time_s, "step_count": self.step_count,
             "pos_m": pos.copy(), "vel_mps": np.asarray(sw.vel_mps).copy(), "target_m": tgt.copy(),
@@ -281,7 +282,7 @@ class SwarmEnv:
             "weights": self.weights.copy(), "flight_steps": self.metrics.steps.copy(),
             "zone": zone, "zone_names": list(self.zones.zone_names),
             "directive": self.haps.directives[zone].copy(),
-            "directive_names": list(DIRECTIVE_NAMES), "d_safe_m": float(self.cfg.scenario.d_safe_m),
+            "directive_names": list(DIRECTIVE_NAMES), "d_safe_m": self._d_safe_m,
         }
 
     def close(self) -> None:
