@@ -267,7 +267,7 @@ def _print_records(records: list[dict]) -> None:
             v = r.get("value")
             table.add_row(str(r.get("bench")), str(r.get("backend")), str(r.get("num_uavs")),
                           f"{v:,.1f}" if isinstance(v, (int, float)) else str(v), str(r.get("unit")))
-        Console(stderr=False).print(table)
+        Console(stderr=False, width=max(110, max((len(str(r.get("bench"))) for r in records), default=0) + 70)).print(table)
     except ImportError:  # pragma: no cover
         for r in records:
             print(r)
