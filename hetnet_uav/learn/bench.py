@@ -45,8 +45,8 @@ def env_only_rate(cfg, vector_steps: int) -> float:
     return vector_steps * m / dt
 
 
-def learn_rate(cfg, uav_steps: int) -> tuple[float, float]:
-    """(UAV transitions/s while learning, greedy-eval UAV transitions/s) for ``cfg.learner``."""
+def learn_rate(cfg, uav_steps: int) -> tuple[float, float, float]:
+    """(UAV transitions/s while learning, greedy-eval UAV transitions/s, ms per gradient step)."""
     from hetnet_uav.env.core import SwarmEnv
     from hetnet_uav.env.vec import SwarmVecEnv
 
@@ -59,6 +59,9 @@ def learn_rate(cfg, uav_steps: int) -> tuple[float, float]:
     t0 = time.perf_counter()
     model.learn(uav_steps, reset_num_timesteps=False)
     rate = uav_steps / (time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    model.train(gradient_steps=50, batch_size=int(cfg.learner.batch_size))
+    grad_ms = (time.perf_counter() - t0) / 50 * 1e3
     env = vec.env
     obs, _ = env.reset(seed=1)
     n = max(50, uav_steps // (4 * vec.num_envs))
@@ -67,7 +70,7 @@ def learn_rate(cfg, uav_steps: int) -> tuple[float, float]:
         obs = env.step(model.predict(obs, deterministic=True)[0])[0]
     eval_rate = n * vec.num_envs / (time.perf_counter() - t0)
     vec.close()
-    return rate, eval_rate
+    return rate, eval_rate, grad_ms
 
 
 def run(num_uavs: int | Iterable[int] = 20, num_tbs: int = 4, methods: Sequence[str] = ("ddqn", "envelope"),
@@ -95,7 +98,7 @@ def run(num_uavs: int | Iterable[int] = 20, num_tbs: int = 4, methods: Sequence[
                         "value": env_rate, "unit": "UAV transitions/s"})
         for method in methods:
             cfg = _compose(m, num_tbs, method)
-            rate, eval_rate = learn_rate(cfg, steps)
+            rate, eval_rate, grad_ms = learn_rate(cfg, steps)
             eval_s = n_eval / float(cfg.physics.dt_s) * m / eval_rate
             paper_min = (float(paper.total_uav_steps) / rate + eval_s) / 60.0
             tag = f"{backend}/{method}"
@@ -104,6 +107,8 @@ def run(num_uavs: int | Iterable[int] = 20, num_tbs: int = 4, methods: Sequence[
                  "unit": f"UAV transitions/s (train_freq={cfg.learner.train_freq}, batch={cfg.learner.batch_size})"},
                 {"bench": "learn_over_env_time", "backend": tag, "num_uavs": m, "value": env_rate / rate,
                  "unit": "x env-only time (target <= 3)"},
+                {"bench": "gradient_step_ms", "backend": tag, "num_uavs": m, "value": grad_ms,
+                 "unit": f"ms per gradient step (batch {cfg.learner.batch_size})"},
                 {"bench": "greedy_eval_uav_steps_per_s", "backend": tag, "num_uavs": m, "value": eval_rate,
                  "unit": "UAV transitions/s"},
                 {"bench": "paper_run_estimate", "backend": tag, "num_uavs": m, "value": paper_min,
