@@ -202,3 +202,22 @@ def test_csv_table_truncates_to_checkpoint_rows(tmp_path):
         CsvTable(path, ["a", "b"], keep_rows=10)
     with pytest.raises(ValueError, match="header"):
         CsvTable(path, ["x", "y"], keep_rows=1)
+
+
+def test_hierarchical_method_runs_through_the_cognition_wrapper(tmp_path):
+    cfg = compose(SMOKE + ["method=hier_llm", "cognition.trigger=always", "train.total_uav_steps=900"])
+    run_experiment(cfg, tmp_path / "hier")
+    ep = pd.read_csv(tmp_path / "hier" / "episodes.csv")
+    # Full flights of T_max = 2 s with T_LLM = 1 s and trigger=always contain an edge-LLM call.
+    full = ep[ep.truncated == 1]
+    assert len(full) > 0 and (full.llm_calls >= 1).all() and full.llm_mean_latency_s.notna().all()
+    assert set(ep.method) == {"hier_llm"}
+    assert (tmp_path / "hier" / "llm_transcript.jsonl").is_file()
+
+
+def test_missing_cognition_layer_is_one_clear_error(tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "hetnet_uav.cognition", None)  # import fails
+    with pytest.raises(RunError, match="method edge_only needs hetnet_uav.cognition.wrap_env"):
+        run_experiment(compose(SMOKE + ["method=edge_only"]), tmp_path / "edge")
