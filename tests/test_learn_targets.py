@@ -190,3 +190,27 @@ def test_envelope_update_preferences_on_the_simplex_and_include_alpha():
     firsts = np.stack([model.update_preferences()[0] for _ in range(200)])
     # Uniform on the simplex (Dirichlet(1,1,1)): each coordinate has mean 1/3.
     np.testing.assert_allclose(firsts.mean(axis=0), 1 / 3, atol=0.06)
+
+
+@pytest.mark.parametrize("cls", [DoubleDQN, EnvelopeMORL])
+def test_training_waits_for_a_refilled_buffer_after_resume(cls):
+    from stable_baselines3.common.logger import configure
+
+    model = _linear_model(cls)
+    model.set_logger(configure(None, []))
+    env = model.env
+    obs = env.reset()
+    for _ in range(3):  # 3 vector steps x 2 slots = 6 transitions
+        a = np.zeros(2, int)
+        nxt, r, d, infos = env.step(a)
+        model.replay_buffer.add(obs, nxt, a, r, d, infos)
+        obs = nxt
+    before = [p.detach().clone() for p in model.q_net.parameters()]
+    model.min_replay_transitions = 8
+    model.train(gradient_steps=2, batch_size=4)
+    assert all(th.equal(a, b) for a, b in zip(before, model.q_net.parameters()))  # skipped: 6 < 8
+    nxt, r, d, infos = env.step(np.zeros(2, int))
+    model.replay_buffer.add(obs, nxt, np.zeros(2, int), r, d, infos)  # now 8 transitions
+    model.train(gradient_steps=2, batch_size=4)
+    assert not all(th.equal(a, b) for a, b in zip(before, model.q_net.parameters()))
+    assert model.min_replay_transitions == 0

@@ -104,6 +104,8 @@ def run_experiment(cfg, run_dir: str | os.PathLike) -> dict:
         model = load_learner(cfg, checkpointer.model_path, vec_env=vec, run_dir=path)
         if checkpointer.save_replay_buffer and checkpointer.replay_path.is_file():
             model.load_replay_buffer(str(checkpointer.replay_path))
+        else:  # empty buffer: refill learning_starts transitions before the next update
+            model.min_replay_transitions = max(int(cfg.learner.learning_starts), int(cfg.learner.batch_size))
         model._last_obs = None  # fresh env: SB3 resets it in _setup_learn
         state.resumes += 1
     else:

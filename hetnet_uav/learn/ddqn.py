@@ -23,7 +23,7 @@ from stable_baselines3 import DQN
 from stable_baselines3.dqn.policies import DQNPolicy
 from torch.nn import functional as F
 
-from .exploration import CachedModeMixin, as_obs_batch, epsilon_greedy
+from .exploration import CachedModeMixin, as_obs_batch, epsilon_greedy, replay_too_small
 
 
 class DDQNPolicy(CachedModeMixin, DQNPolicy):
@@ -86,6 +86,8 @@ class DoubleDQN(DQN):
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """``gradient_steps`` Huber-loss updates on replay batches (SB3's loop, Double-DQN target)."""
+        if replay_too_small(self):
+            return
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         losses = []

@@ -38,7 +38,7 @@ from stable_baselines3.dqn.policies import DQNPolicy
 from torch import nn
 from torch.nn import functional as F
 
-from .exploration import CachedModeMixin, as_obs_batch, epsilon_greedy
+from .exploration import CachedModeMixin, as_obs_batch, epsilon_greedy, replay_too_small
 
 
 # ----------------------------------------------------------------------------- replay buffer
@@ -351,6 +351,8 @@ class EnvelopeMORL(DQN):
         return (1.0 - lam) * loss_a + lam * loss_b, loss_a, loss_b
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        if replay_too_small(self):
+            return
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         lam = self._update_homotopy()

@@ -1,4 +1,4 @@
-"""Per-slot epsilon-greedy exploration for VecEnvs whose slots are UAVs.
+"""Acting helpers shared by the learners: per-slot epsilon-greedy, cached train/eval mode, replay refill guard.
 
 SB3's ``DQN.predict`` draws one coin for the whole batch, so with M UAV slots either all
 UAVs explore at a step or none does. Here every slot draws its own coin with the same
@@ -45,3 +45,17 @@ def as_obs_batch(observation, obs_dim: int) -> tuple[np.ndarray, bool]:
     obs = np.asarray(observation, dtype=np.float32)
     single = obs.ndim == 1
     return obs.reshape(-1, obs_dim), single
+
+
+def replay_too_small(model) -> bool:
+    """True while the replay buffer holds fewer UAV transitions than ``model.min_replay_transitions``
+    (set on a resume without a saved buffer, so that training waits for a refill instead of
+    fitting the first few transitions over and over)."""
+    need = int(getattr(model, "min_replay_transitions", 0) or 0)
+    if need <= 0:
+        return False
+    buf = model.replay_buffer
+    if buf.size() * buf.n_envs >= need:
+        model.min_replay_transitions = 0
+        return False
+    return True
