@@ -92,7 +92,7 @@ def run_experiment(cfg, run_dir: str | os.PathLike) -> dict:
     state = checkpointer.load_state() if resume else CheckpointState(next_steps_sample_s=float(tc.steps_csv_every_s))
     if not resume:
         OmegaConf.save(cfg, path / RUN_CONFIG, resolve=True)
-    if resume and state.complete:
+    if resume and state.complete and state.uav_steps >= int(tc.total_uav_steps):  # a larger budget extends the run
         if not (path / "eval.csv").is_file():
             evaluate_run(cfg, path, use_saved_config=False)
         return {"uav_steps": state.uav_steps, "episodes": state.episodes_rows, "wall_time_s": 0.0,
