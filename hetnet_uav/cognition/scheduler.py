@@ -177,6 +177,7 @@ class CallScheduler:
         self.pending: list[Ticket] = []
         self._busy: set[int] = set()
         self._next_due = math.inf  # modeled mode: earliest due step of a pending call
+        self._flagged = False  # some pending call is stale or late (resolve must look at it)
         self.wait_wall_s = 0.0  # wall time the simulation spent waiting for answers
 
     def busy(self, caller: int) -> bool:
@@ -229,16 +230,17 @@ class CallScheduler:
         for t in self.pending:
             if t.request.caller in callers:
                 t.stale = True
+                self._flagged = True
+
+    def has_work(self, step: int) -> bool:
+        """Whether :meth:`resolve` at ``step`` may decide anything (O(1); False on most steps)."""
+        if not self.pending:
+            return False
+        return not (self.mode == "modeled" and step < self._next_due and not self._flagged)
 
     def resolve(self, step: int) -> list[Resolution]:
         """Calls whose fate is decided now that the environment is at ``step``."""
-        if not self.pending:
-            return []
-        if (
-            self.mode == "modeled"
-            and step < self._next_due
-            and not any(t.stale or t.late for t in self.pending)
-        ):
+        if not self.has_work(step):
             return []
         out: list[Resolution] = []
         keep: list[Ticket] = []
@@ -250,6 +252,7 @@ class CallScheduler:
                 out.append(r)
                 self._busy.discard(t.request.caller)
         self.pending = keep
+        self._flagged = any(t.stale or t.late for t in keep)
         self._next_due = min(
             (t.due_step for t in keep if t.due_step is not None and not t.late), default=math.inf
         )
@@ -321,5 +324,5 @@ class CallScheduler:
             if t.future is not None and not t.future.done():
                 t.future.cancel()
             out.append(Resolution(t, t.get(0.0) if t.done() else None, "unresolved", step))
-        self.pending, self._busy, self._next_due = [], set(), math.inf
+        self.pending, self._busy, self._next_due, self._flagged = [], set(), math.inf, False
         return out

@@ -194,7 +194,7 @@ class CognitiveSwarmEnv:
             self._haps_reward_sum += float(hr)
             self._haps_reward_n += 1
         ended = np.logical_or(terminated, truncated)
-        if ended.any():
+        if np.count_nonzero(ended):  # cheaper than ndarray.any() on this per-step path
             idx = np.flatnonzero(ended)
             self._end_flights(idx, info.get("episodes", ()), np.asarray(terminated, dtype=bool)[idx], step)
         info.update(self._ticks(step, ended))
@@ -247,7 +247,25 @@ class CognitiveSwarmEnv:
             a[empty] = (w if idx is None else w[np.asarray(idx)])[empty]
         return a
 
+    def _quiet_step(self, step: int) -> bool:
+        """No tick and no answer to decide at ``step``: the info keys are the defaults."""
+        return (
+            step % self.n_llm != 0
+            and step % self.n_haps != 0
+            and not (self.edge_sched is not None and self.edge_sched.has_work(step))
+            and not (self.haps_sched is not None and self.haps_sched.has_work(step))
+        )
+
     def _ticks(self, step: int, ended: np.ndarray) -> dict:
+        if self._quiet_step(step):  # 19 of 20 steps: skip the bookkeeping below (same info)
+            return {
+                "llm_edge_calls": 0,
+                "llm_haps_calls": 0,
+                "haps_macro_step": False,
+                "haps_macro_reward": self.haps_macro_reward,
+                "haps_directives": self.haps_directives.copy(),
+                "llm_failures_step": 0,
+            }
         extra: dict[str, Any] = {"llm_edge_calls": 0, "llm_haps_calls": 0, "haps_macro_step": False}
         fails_before = self.totals["edge_failures"] + self.totals["haps_failures"]
         if step % self.n_llm == 0:

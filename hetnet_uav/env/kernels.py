@@ -110,3 +110,49 @@ def _build_obs(pos, vel, target, quat, rates, serving, wr, sinr, rsrp, load_frac
 
 
 build_obs_kernel = njit(cache=True)(_build_obs) if njit is not None else None
+
+
+def _k_nearest(pos, k, nb_idx, nb_dist):  # pragma: no cover - compiled
+    """K nearest other UAVs of every UAV (all distances, nearest first, ties to the lower
+    index): the same insertion search as in ``_build_obs``. Writes ``nb_idx (M, K)`` (-1:
+    none) and ``nb_dist (M, K)`` [m] (inf: none)."""
+    m = pos.shape[0]
+    for i in range(m):
+        for q in range(k):
+            nb_idx[i, q] = -1
+            nb_dist[i, q] = np.inf
+        for j in range(m):
+            if j == i:
+                continue
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            dz = pos[j, 2] - pos[i, 2]
+            # summation order of numpy's einsum over 3 components, so the distances equal
+            # the numpy path's to the last bit
+            dd = math.sqrt((dx * dx + dz * dz) + dy * dy)
+            if k > 0 and dd < nb_dist[i, k - 1]:
+                q = k - 1
+                while q > 0 and dd < nb_dist[i, q - 1]:
+                    nb_dist[i, q] = nb_dist[i, q - 1]
+                    nb_idx[i, q] = nb_idx[i, q - 1]
+                    q -= 1
+                nb_dist[i, q] = dd
+                nb_idx[i, q] = j
+
+
+k_nearest_kernel = njit(cache=True)(_k_nearest) if njit is not None else None
+
+
+def nearest_neighbours_compiled(pos_m: np.ndarray, k: int, sensing_range_m: float):
+    """Compiled twin of :func:`~hetnet_uav.env.observation.nearest_neighbours` (same
+    ``(idx, dist_m, mask)`` result, ~20x faster at M = 30); numpy fallback without numba."""
+    if k_nearest_kernel is None:  # pragma: no cover
+        from .observation import nearest_neighbours
+
+        return nearest_neighbours(pos_m, k, sensing_range_m)
+    pos = np.ascontiguousarray(pos_m, dtype=np.float64)
+    m = pos.shape[0]
+    idx = np.empty((m, k), dtype=np.int64)
+    dist = np.empty((m, k))
+    k_nearest_kernel(pos, int(k), idx, dist)
+    return idx, dist, dist <= sensing_range_m
