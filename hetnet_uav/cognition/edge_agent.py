@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kernels import semantic_codes_kernel
 from .memory import FewShotMemory
 from .parsing import ParsedWeights, parse_weights
 from .prompts import _edge_example, build_edge_prompt, edge_current_state
@@ -54,6 +55,11 @@ class EdgeAgents:
         self.rho_thresh = float(c.rho_thresh)
         self.t_llm_s = float(c.t_llm_s)
         self.memory = FewShotMemory(self.num_uavs, int(c.memory_size), KIN_DIM)
+        th = self.th
+        self._sem_params = np.array(
+            [th.sensing_range_m, th.d_safe_m, th.warning_factor * th.d_safe_m, th.wr_stable_mbps,
+             th.target_near_m, th.target_far_m]
+        )
 
     # ------------------------------------------------------------------ state
     def kinematic_state(self, snap: dict) -> np.ndarray:
@@ -78,10 +84,30 @@ class EdgeAgents:
             ids = np.asarray(snap["neighbour_idx"])
             if ids.ndim == 2 and ids.shape[1] >= 1:
                 d = np.asarray(snap["neighbour_dist_m"], dtype=float)[:, 0]
-                ok = np.asarray(snap.get("neighbour_in_range", np.isfinite(d)[:, None]), dtype=bool)[:, 0]
-                ok &= d <= self.th.sensing_range_m
-                nearest = (np.where(ok, ids[:, 0], -1).astype(np.int64), np.where(ok, d, np.inf))
+                in_range = snap.get("neighbour_in_range")
+                ok = np.isfinite(d) if in_range is None else np.asarray(in_range, dtype=bool)[:, 0]
+                if semantic_codes_kernel is not None:
+                    return self._semantic_compiled(ids[:, 0], d, ok, dist, snap)
+                ok = ok & (d <= self.th.sensing_range_m)
+                nearest = (np.where(ok, ids[:, 0], -1).astype(np.int64, copy=False), np.where(ok, d, np.inf))
         return discretize(pos, dist, snap["wr_mbps"], snap["serving"], self.th, nearest)
+
+    def _semantic_compiled(self, nb_id, nb_dist, nb_ok, target_dist, snap: dict) -> SemanticState:
+        """:meth:`semantic_state` in one compiled call (same numbers as ``discretize``)."""
+        m = nb_id.shape[0]
+        wr = np.asarray(snap["wr_mbps"], dtype=float)
+        target_dist = np.asarray(target_dist, dtype=float)
+        ids, dist = np.empty(m, dtype=np.int64), np.empty(m)
+        zone, link, target = np.empty(m, dtype=np.int8), np.empty(m, dtype=np.int8), np.empty(m, dtype=np.int8)
+        semantic_codes_kernel(
+            np.asarray(nb_id, dtype=np.int64), nb_dist, nb_ok, wr, target_dist, self._sem_params,
+            ids, dist, zone, link, target,
+        )
+        return SemanticState(
+            neighbour_id=ids, neighbour_dist_m=dist, neighbour_zone=zone,
+            serving=np.asarray(snap["serving"], dtype=np.int64), wr_mbps=wr, link_state=link,
+            target_dist_m=target_dist, target_state=target,
+        )
 
     def triggers(
         self, sem: SemanticState, interval_reward: np.ndarray, have_interval: np.ndarray

@@ -17,6 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from .kernels import memory_close_kernel, memory_open_kernel
+
+
+def _rows(a: np.ndarray, shape: tuple) -> np.ndarray:
+    """``a`` broadcast to ``shape`` (one value for all rows allowed), without the call when it fits."""
+    return a if a.shape == shape else np.broadcast_to(a, shape)
+
 
 class FewShotMemory:
     """Per-UAV ring buffers.
@@ -26,7 +33,7 @@ class FewShotMemory:
     :param kin_dim: length of the kinematic state vector
     """
 
-    def __init__(self, num_uavs: int, capacity: int, kin_dim: int = 6):
+    def __init__(self, num_uavs: int, capacity: int, kin_dim: int = 6, use_numba: bool = True):
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         self.num_uavs, self.capacity, self.kin_dim = int(num_uavs), int(capacity), int(kin_dim)
@@ -43,6 +50,14 @@ class FewShotMemory:
         self.usable = np.zeros((m, c), dtype=bool)  # valid & success: retrievable
         self.count = np.zeros(m, dtype=np.int64)  # experiences ever opened
         self._open_slot = np.full(m, -1, dtype=np.int64)  # slot awaiting its outcome
+        self.use_numba = bool(use_numba) and memory_open_kernel is not None
+        # flat (M*C, ...) views of the buffers: writing at ``uav * C + slot`` through one index
+        # array costs a third of the 2-D ``[uav, slot]`` fancy assignment (ticks touch ~10 buffers)
+        self._flat = {
+            name: getattr(self, name).reshape(m * c, *getattr(self, name).shape[2:])
+            for name in ("kin", "kin_sq", "neighbour_zone", "link_state", "target_state", "weights",
+                         "outcome", "success", "valid", "usable")
+        }
 
     def open(
         self,
@@ -52,21 +67,34 @@ class FewShotMemory:
         link_state: np.ndarray,
         target_state: np.ndarray,
     ) -> None:
-        """Start experiences for UAVs ``idx`` (k,): kinematic state (k, D), semantic codes (k,)."""
+        """Start experiences for UAVs ``idx`` (k,) (distinct): kinematic state (k, D),
+        semantic codes (k,)."""
         idx = np.asarray(idx, dtype=np.int64)
         if idx.size == 0:
             return
-        slot = self.count[idx] % self.capacity
         kin = np.asarray(kin, dtype=float)
-        self.kin[idx, slot] = kin
-        self.kin_sq[idx, slot] = np.einsum("kd,kd->k", kin, kin)
-        self.usable[idx, slot] = False
-        self.neighbour_zone[idx, slot] = neighbour_zone
-        self.link_state[idx, slot] = link_state
-        self.target_state[idx, slot] = target_state
-        self.valid[idx, slot] = False
-        self.success[idx, slot] = False
-        self.outcome[idx, slot] = np.nan
+        kin_sq = np.einsum("kd,kd->k", kin, kin)
+        if self.use_numba:  # one compiled call instead of ~12 fancy assignments (same result)
+            k = idx.shape[0]
+            kin, kin_sq = _rows(kin, (k, self.kin_dim)), _rows(kin_sq, (k,))
+            codes = [_rows(np.asarray(c, dtype=np.int8), (k,)) for c in (neighbour_zone, link_state, target_state)]
+            memory_open_kernel(
+                idx, kin, kin_sq, *codes, self.count, self._open_slot,
+                self.kin, self.kin_sq, self.neighbour_zone, self.link_state, self.target_state,
+                self.outcome, self.success, self.valid, self.usable,
+            )
+            return
+        slot = self.count[idx] % self.capacity
+        at, f = idx * self.capacity + slot, self._flat
+        f["kin"][at] = kin
+        f["kin_sq"][at] = kin_sq
+        f["usable"][at] = False
+        f["neighbour_zone"][at] = neighbour_zone
+        f["link_state"][at] = link_state
+        f["target_state"][at] = target_state
+        f["valid"][at] = False
+        f["success"][at] = False
+        f["outcome"][at] = np.nan
         self._open_slot[idx] = slot
         self.count[idx] += 1
 
@@ -80,19 +108,34 @@ class FewShotMemory:
     ) -> None:
         """Finish the open experiences of UAVs ``idx`` (k,): ``outcome`` (k,) interval reward,
         ``crashed`` (k,) crash during the interval, ``weights`` (k, 3) α used. UAVs without an
-        open experience are skipped."""
+        open experience are skipped; ``idx`` distinct."""
         idx = np.asarray(idx, dtype=np.int64)
+        if self.use_numba:
+            memory_close_kernel(
+                idx, np.asarray(outcome, dtype=float), np.asarray(crashed, dtype=bool),
+                np.asarray(weights, dtype=float), float(rho_thresh), self._open_slot,
+                self.weights, self.outcome, self.success, self.valid, self.usable,
+            )
+            return
         has = self._open_slot[idx] >= 0
         if not has.any():
             return
-        idx = idx[has]
+        all_open = bool(has.all())  # the usual tick: skip the boolean selections
+        if not all_open:
+            idx = idx[has]
         slot = self._open_slot[idx]
-        out = np.asarray(outcome, dtype=float)[has]
-        self.outcome[idx, slot] = out
-        self.weights[idx, slot] = np.asarray(weights, dtype=float)[has]
-        self.success[idx, slot] = (~np.asarray(crashed, dtype=bool)[has]) & (out >= rho_thresh)
-        self.valid[idx, slot] = True
-        self.usable[idx, slot] = self.success[idx, slot]
+        at, f = idx * self.capacity + slot, self._flat
+        out = np.asarray(outcome, dtype=float)
+        w = np.asarray(weights, dtype=float)
+        bad = np.asarray(crashed, dtype=bool)
+        if not all_open:
+            out, w, bad = out[has], w[has], bad[has]
+        success = ~bad & (out >= rho_thresh)
+        f["outcome"][at] = out
+        f["weights"][at] = w
+        f["success"][at] = success
+        f["valid"][at] = True
+        f["usable"][at] = success
         self._open_slot[idx] = -1
 
     def abandon_open(self) -> None:

@@ -67,10 +67,8 @@ class SemanticThresholds:
 def neighbour_zone(dist_m: np.ndarray, th: SemanticThresholds) -> np.ndarray:
     """Zone code (SAFE/WARNING/CRITICAL) per distance; NaN or inf (no neighbour) is SAFE."""
     d = np.asarray(dist_m, dtype=float)
-    zone = np.zeros(d.shape, dtype=np.int8)
-    zone[d <= th.warning_factor * th.d_safe_m] = WARNING
-    zone[d < th.d_safe_m] = CRITICAL
-    return zone
+    # warning_factor > 1: Critical implies the Warning test too, so the sum is the code
+    return (d <= th.warning_factor * th.d_safe_m).view(np.int8) + (d < th.d_safe_m).view(np.int8)
 
 
 def link_state(wr_mbps: np.ndarray, th: SemanticThresholds) -> np.ndarray:
@@ -85,10 +83,8 @@ def link_state(wr_mbps: np.ndarray, th: SemanticThresholds) -> np.ndarray:
 def target_state(dist_m: np.ndarray, th: SemanticThresholds) -> np.ndarray:
     """Target code (FAR/APPROACHING/NEAR) per distance to the target [m]."""
     d = np.asarray(dist_m, dtype=float)
-    code = np.full(d.shape, FAR, dtype=np.int8)
-    code[d <= th.target_far_m] = APPROACHING
-    code[d <= th.target_near_m] = NEAR
-    return code
+    # target_near_m <= target_far_m: Near implies the Approaching test too, so the sum is the code
+    return (d <= th.target_far_m).view(np.int8) + (d <= th.target_near_m).view(np.int8)
 
 
 def nearest_neighbours(

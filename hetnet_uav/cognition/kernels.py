@@ -1,0 +1,77 @@
+"""Compiled (numba) forms of the per-tick array work of the edge agents, same numbers as
+the numpy reference functions they mirror (tests compare them). At M = 30 a tick is ~20
+small numpy calls per function, each costing microseconds right after an env step (cold
+caches); one compiled call replaces them. ``None`` without numba (numpy path used)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    from numba import njit
+except ImportError:  # pragma: no cover
+    njit = None
+
+
+def _semantic_codes(nb_id, nb_dist, nb_ok, wr, target_dist, p, ids, dist, zone, link, target):  # pragma: no cover
+    """Nearest neighbour and L(o) codes of every UAV (mirrors ``semantics.discretize``).
+
+    ``nb_id, nb_dist, nb_ok (M,)``: nearest neighbour of the env's sensing (index, [m], in
+    range); p = [sensing_range_m, d_safe_m, warning_factor * d_safe_m, wr_stable_mbps,
+    target_near_m, target_far_m]. Writes ``ids`` (-1: none), ``dist`` [m] (inf: none) and
+    the int8 codes ``zone``, ``link``, ``target``."""
+    for i in range(nb_id.shape[0]):
+        d = nb_dist[i]
+        if nb_ok[i] and d <= p[0]:
+            ids[i], dist[i] = nb_id[i], d
+        else:
+            ids[i], dist[i] = -1, np.inf
+            d = np.inf
+        zone[i] = 2 if d < p[1] else (1 if d <= p[2] else 0)  # Critical / Warning / Safe
+        w = wr[i]
+        link[i] = 2 if w < 0.0 else (0 if w >= p[3] else 1)  # Hand-over / Stable / Degraded
+        t = target_dist[i]
+        target[i] = 2 if t <= p[4] else (1 if t <= p[5] else 0)  # Near / Approaching / Far
+
+
+semantic_codes_kernel = njit(cache=True)(_semantic_codes) if njit is not None else None
+
+
+def _memory_open(idx, kin, kin_sq, nz, ls, ts, count, open_slot,
+                 b_kin, b_kin_sq, b_nz, b_ls, b_ts, b_outcome, b_success, b_valid, b_usable):  # pragma: no cover
+    """``FewShotMemory.open`` for UAVs ``idx`` (unique): row r goes to slot
+    ``count[idx[r]] % capacity`` of UAV idx[r]; buffers ``b_* (M, C, ...)``."""
+    cap = b_kin.shape[1]
+    for r in range(idx.shape[0]):
+        u = idx[r]
+        s = count[u] % cap
+        for d in range(b_kin.shape[2]):
+            b_kin[u, s, d] = kin[r, d]
+        b_kin_sq[u, s] = kin_sq[r]
+        b_nz[u, s], b_ls[u, s], b_ts[u, s] = nz[r], ls[r], ts[r]
+        b_outcome[u, s] = np.nan
+        b_success[u, s] = b_valid[u, s] = b_usable[u, s] = False
+        open_slot[u] = s
+        count[u] += 1
+
+
+def _memory_close(idx, outcome, crashed, weights, rho_thresh, open_slot,
+                  b_weights, b_outcome, b_success, b_valid, b_usable):  # pragma: no cover
+    """``FewShotMemory.close`` for UAVs ``idx`` (unique); UAVs without an open slot skipped."""
+    for r in range(idx.shape[0]):
+        u = idx[r]
+        s = open_slot[u]
+        if s < 0:
+            continue
+        out = outcome[r]
+        b_outcome[u, s] = out
+        for d in range(3):
+            b_weights[u, s, d] = weights[r, d]
+        ok = (not crashed[r]) and out >= rho_thresh
+        b_success[u, s] = b_usable[u, s] = ok
+        b_valid[u, s] = True
+        open_slot[u] = -1
+
+
+memory_open_kernel = njit(cache=True)(_memory_open) if njit is not None else None
+memory_close_kernel = njit(cache=True)(_memory_close) if njit is not None else None
