@@ -1,8 +1,10 @@
 """Greedy (or any) policy rollouts on the ``SwarmEnv`` array API, with an optional trajectory.
 
 Used for ``eval.csv`` after training, for ``uav-hier eval``, and by the tests' random
-baseline. Only flights that *end* inside the evaluation window produce a row; flights
-still in the air when the window closes are dropped (they have no survival length yet).
+baseline. Every flight that *starts* inside the evaluation window produces exactly one row:
+the rollout goes on after the window (at most T_max) until those flights have ended. Keeping
+only the flights that happen to end inside the window would drop the long ones and bias
+survival towards early crashes.
 """
 
 from __future__ import annotations
@@ -68,22 +70,39 @@ class TrajectoryRecorder:
 
 
 def rollout(env, act: Callable[[np.ndarray], np.ndarray], seed: int, num_steps: int,
-            trajectory: TrajectoryRecorder | None = None) -> list[dict]:
-    """Run ``num_steps`` control steps of ``env`` (array API) from ``reset(seed)`` with ``act(obs) -> (M,)``.
+            trajectory: TrajectoryRecorder | None = None, max_extra_steps: int | None = None) -> list[dict]:
+    """Run ``env`` (array API) from ``reset(seed)`` with ``act(obs) -> (M,)`` and return one
+    finished UAV-episode dict for every flight that started within the first ``num_steps``
+    control steps (``global_step`` = the step index at its end), in the order they ended.
 
-    :return: the finished UAV-episode dicts in the order they ended (``global_step`` set to
-        the step index at their end).
+    After the window the rollout continues until every such flight has ended; flights
+    spawned after the window are not recorded. ``max_extra_steps`` bounds that tail (default:
+    the env's T_max in steps, which every flight ends by). ``trajectory`` records the window.
     """
     obs, _ = env.reset(seed=int(seed))
+    m = int(obs.shape[0])
+    window = int(num_steps)
+    if max_extra_steps is None:
+        core = unwrap_core(env)
+        max_extra_steps = int(np.ceil(float(core.cfg.scenario.t_max_s) / float(core.dt_s))) + 1
+    started = np.zeros(m, dtype=np.int64)  # step at which each slot's current flight started
     rows: list[dict] = []
-    for t in range(int(num_steps)):
-        if trajectory is not None:
+    t = 0
+    while t < window or (started < window).any():
+        if t >= window + max_extra_steps:
+            break
+        record = trajectory is not None and t < window  # the trajectory covers the window only
+        if record:
             trajectory.before_step()
         obs, _, terminated, truncated, info = env.step(np.asarray(act(obs)))
-        if trajectory is not None:
+        if record:
             trajectory.after_step(terminated, truncated, info)
+        t += 1
         for ep in info.get("episodes", ()):
-            rows.append({**ep, "global_step": t + 1})
+            if started[int(ep["uav"])] < window:
+                rows.append({**ep, "global_step": t})
+        ended = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
+        started[ended] = t
     return rows
 
 
