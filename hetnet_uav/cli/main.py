@@ -90,7 +90,7 @@ def _wrap_task(command: str, fn: Callable) -> Callable:
             validate_config(cfg)
             fn(cfg)
         except KeyboardInterrupt:
-            _err(f"uav-hier {command}: interrupted; the run is resumable with resume=true in {os.getcwd()}")
+            _err(f"uav-hier {command}: interrupted; continue with: uav-hier train resume=true run_dir={os.getcwd()}")
             if command == "train":
                 status_file.write_text(json.dumps({"status": "interrupted"}))
             raise SystemExit(130)
@@ -154,7 +154,18 @@ def _run_dir_overrides(command: str, argv: List[str]) -> List[str] | None:
 
 def _cmd_hydra(command: str, argv: List[str]) -> int:
     if command == "train":
-        return _run_hydra("train", argv, _task_train)
+        if not any(a.startswith("run_dir=") for a in argv):
+            return _run_hydra("train", argv, _task_train)
+        # resume=true run_dir=DIR: continue that run in place, with the run's own overrides.
+        if not any(a in ("resume=true", "resume=True") for a in argv):
+            _err("uav-hier train: run_dir=DIR goes with resume=true (continue the run in DIR)")
+            return EXIT_USER_ERROR
+        extra = _run_dir_overrides("train", argv)
+        if extra is None:
+            return EXIT_USER_ERROR
+        extra = [e for e in extra if not e.startswith(("hydra.output_subdir", "hydra.job.name"))]
+        argv = [f"run_dir={Path(a.split('=', 1)[1]).expanduser().resolve()}" if a.startswith("run_dir=") else a for a in argv]
+        return _run_hydra("train", _saved_overrides(argv) + argv, _task_train, extra)
     if command == "render":  # gif=true is the render command's own flag, not a config key
         gif = [a for a in argv if a.split("=", 1)[0] == "gif"]
         argv = [a for a in argv if a.split("=", 1)[0] != "gif"]

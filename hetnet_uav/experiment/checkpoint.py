@@ -60,7 +60,7 @@ class Checkpointer:
     def load_state(self) -> CheckpointState:
         if not self.meta_path.is_file():
             raise RunError(f"resume=true but there is no checkpoint in {self.run_dir} (checkpoint.json missing); "
-                           "start without resume=true or point hydra.run.dir at the interrupted run")
+                           "start without resume=true, or: uav-hier train resume=true run_dir=<the interrupted run>")
         if not self.model_path.is_file():
             raise RunError(f"resume=true but {self.model_path} is missing (checkpoint.json without its model)")
         try:
