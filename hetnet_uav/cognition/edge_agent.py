@@ -22,7 +22,7 @@ from .kernels import semantic_codes_kernel
 from .memory import FewShotMemory
 from .parsing import ParsedWeights, parse_weights
 from .prompts import _edge_example, build_edge_prompt, edge_current_state
-from .semantics import CRITICAL, HANDOVER, WARNING, SemanticState, SemanticThresholds, discretize
+from .semantics import HANDOVER, SAFE, SemanticState, SemanticThresholds, discretize
 
 KIN_DIM = 6
 
@@ -55,6 +55,7 @@ class EdgeAgents:
         self.rho_thresh = float(c.rho_thresh)
         self.t_llm_s = float(c.t_llm_s)
         self.memory = FewShotMemory(self.num_uavs, int(c.memory_size), KIN_DIM)
+        self._everyone = np.arange(self.num_uavs)
         th = self.th
         self._sem_params = np.array(
             [th.sensing_range_m, th.d_safe_m, th.warning_factor * th.d_safe_m, th.wr_stable_mbps,
@@ -65,13 +66,10 @@ class EdgeAgents:
     def kinematic_state(self, snap: dict) -> np.ndarray:
         """(M, 6) retrieval features (see module doc)."""
         pos = np.asarray(snap["pos_m"], dtype=float)
-        return np.concatenate(
-            [
-                pos - np.asarray(snap["target_m"], dtype=float),
-                np.asarray(snap["vel_mps"], dtype=float) * self.t_llm_s,
-            ],
-            axis=1,
-        )
+        kin = np.empty((pos.shape[0], KIN_DIM))
+        np.subtract(pos, np.asarray(snap["target_m"], dtype=float), out=kin[:, :3])
+        np.multiply(np.asarray(snap["vel_mps"], dtype=float), self.t_llm_s, out=kin[:, 3:])
+        return kin
 
     def semantic_state(self, snap: dict) -> SemanticState:
         """L(o) of all UAVs from an env snapshot."""
@@ -118,7 +116,7 @@ class EdgeAgents:
         low = np.asarray(have_interval, dtype=bool) & (
             np.asarray(interval_reward, dtype=float) < self.rho_thresh
         )
-        near = (sem.neighbour_zone == WARNING) | (sem.neighbour_zone == CRITICAL)
+        near = sem.neighbour_zone != SAFE  # Warning or Critical
         return low | near | (sem.link_state == HANDOVER)
 
     # ------------------------------------------------------------------ memory
@@ -138,11 +136,11 @@ class EdgeAgents:
         """
         sem = self.semantic_state(snap)
         kin = self.kinematic_state(snap)
-        everyone = np.arange(self.num_uavs)
         trig = self.triggers(sem, interval_reward, have_interval)
         idx = np.flatnonzero(trig & ~np.asarray(busy, dtype=bool))
-        slots, found = self.memory.retrieve(idx, kin[idx], self.k)
-        self.memory.open(everyone, kin, sem.neighbour_zone, sem.link_state, sem.target_state)
+        if idx.size:  # retrieve before this tick's experiences take their ring-buffer slots
+            slots, found = self.memory.retrieve(idx, kin[idx], self.k)
+        self.memory.open(self._everyone, kin, sem.neighbour_zone, sem.link_state, sem.target_state)
         if idx.size == 0:
             return EdgeTick(idx, [], sem, trig)
         names = snap["node_names"]

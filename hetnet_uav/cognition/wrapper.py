@@ -16,7 +16,8 @@ UAV-episode dicts gain ``llm_calls``, ``llm_failures``, ``llm_mean_latency_s`` (
 simulated latency of the flight's answered calls, None without any); the env already
 reports ``alpha_1..3``. Every step's info gains ``haps_macro_step`` (bool),
 ``haps_macro_reward`` (mean R_T^HAPS over the last completed T_HAPS window, NaN before the
-first), ``haps_directives`` (Z,), ``llm_edge_calls`` / ``llm_haps_calls`` (calls sent this
+first), ``haps_directives`` (Z,) read-only (the wrapper replaces it, never writes into it, so
+steps share one array until it changes), ``llm_edge_calls`` / ``llm_haps_calls`` (calls sent this
 step) and ``llm_failures_step``.
 """
 
@@ -88,9 +89,12 @@ class CognitiveSwarmEnv:
         self._int_alpha = np.zeros((m, 3))
         self._int_start = np.zeros(m, dtype=np.int64)  # step the slot's interval sums started
         self._have_interval = np.zeros(m, dtype=bool)
+        self._everyone = np.arange(m)
+        self._no_crash = np.zeros(m, dtype=bool)
+        self._no_crash.flags.writeable = False
         self._haps_reward_sum, self._haps_reward_n = 0.0, 0
         self.haps_macro_reward = math.nan
-        self.haps_directives = np.zeros(int(env.num_zones), dtype=np.int64)
+        self._set_directives(np.zeros(int(env.num_zones), dtype=np.int64))
         self.totals = {
             "edge_calls": 0,
             "edge_failures": 0,
@@ -170,7 +174,7 @@ class CognitiveSwarmEnv:
         self._resets += 1
         self._haps_reward_sum, self._haps_reward_n = 0.0, 0
         self.haps_macro_reward = math.nan
-        self.haps_directives = np.zeros(int(self.env.num_zones), dtype=np.int64)
+        self._set_directives(np.zeros(int(self.env.num_zones), dtype=np.int64))
         extra = self._ticks(0, np.zeros(m, dtype=bool))
         self._patch_obs(obs)
         info.update(extra)
@@ -197,8 +201,12 @@ class CognitiveSwarmEnv:
         if np.count_nonzero(ended):  # cheaper than ndarray.any() on this per-step path
             idx = np.flatnonzero(ended)
             self._end_flights(idx, info.get("episodes", ()), np.asarray(terminated, dtype=bool)[idx], step)
-        info.update(self._ticks(step, ended))
-        self._patch_obs(obs)
+        if self._quiet_step(step):  # 19 of 20 steps: the info keys are the defaults
+            info.update(self._quiet_extra)
+        else:
+            info.update(self._ticks(step, ended))
+        if self._applied_idx:
+            self._patch_obs(obs)
         self.cognition_wall_s += time.perf_counter() - t0
         return obs, r_vec, terminated, truncated, info
 
@@ -242,7 +250,7 @@ class CognitiveSwarmEnv:
         steps = step - start
         a = total / np.maximum(steps, 1)[:, None]
         empty = steps == 0
-        if empty.any():  # nothing accumulated yet: the weights in force
+        if np.count_nonzero(empty):  # nothing accumulated yet: the weights in force
             w = np.asarray(self.env.weights)
             a[empty] = (w if idx is None else w[np.asarray(idx)])[empty]
         return a
@@ -256,26 +264,33 @@ class CognitiveSwarmEnv:
             and not (self.haps_sched is not None and self.haps_sched.has_work(step))
         )
 
+    def _set_directives(self, codes) -> None:
+        d = np.array(codes, dtype=np.int64)
+        d.flags.writeable = False
+        self.haps_directives = d
+        self._refresh_quiet()
+
+    def _refresh_quiet(self) -> None:
+        """The info keys of a quiet step (see :meth:`_quiet_step`), rebuilt when they change."""
+        self._quiet_extra = {
+            "llm_edge_calls": 0,
+            "llm_haps_calls": 0,
+            "haps_macro_step": False,
+            "haps_macro_reward": self.haps_macro_reward,
+            "haps_directives": self.haps_directives,
+            "llm_failures_step": 0,
+        }
+
     def _ticks(self, step: int, ended: np.ndarray) -> dict:
-        if self._quiet_step(step):  # 19 of 20 steps: skip the bookkeeping below (same info)
-            return {
-                "llm_edge_calls": 0,
-                "llm_haps_calls": 0,
-                "haps_macro_step": False,
-                "haps_macro_reward": self.haps_macro_reward,
-                "haps_directives": self.haps_directives.copy(),
-                "llm_failures_step": 0,
-            }
         extra: dict[str, Any] = {"llm_edge_calls": 0, "llm_haps_calls": 0, "haps_macro_step": False}
         fails_before = self.totals["edge_failures"] + self.totals["haps_failures"]
         if step % self.n_llm == 0:
-            everyone = np.arange(self.num_uavs)
             if step > 0 and self.edge_on:
                 # crashed flights closed their experience when they ended: no crash in these intervals
                 self.edge.close_interval(
-                    everyone,
+                    self._everyone,
                     self._int_reward,
-                    np.zeros(self.num_uavs, dtype=bool),
+                    self._no_crash,
                     self._mean_alpha(None, step),
                 )
                 self._have_interval = ~np.asarray(ended, dtype=bool) & (step - self._int_start >= self.n_llm)
@@ -313,7 +328,8 @@ class CognitiveSwarmEnv:
             self.transcript.flush()
             self._flushed_count = self.transcript.count
         extra["haps_macro_reward"] = self.haps_macro_reward
-        extra["haps_directives"] = self.haps_directives.copy()
+        extra["haps_directives"] = self.haps_directives
+        self._refresh_quiet()
         extra["llm_failures_step"] = (
             self.totals["edge_failures"] + self.totals["haps_failures"] - fails_before
         )
@@ -396,7 +412,7 @@ class CognitiveSwarmEnv:
                 parsed_names = [DIRECTIVES[int(d)] for d in codes]
                 self.totals["haps_applied"] += 1
             self.env.apply_haps_directive(codes)
-            self.haps_directives = np.asarray(codes, dtype=np.int64).copy()
+            self._set_directives(codes)
             self._record(r, outcome, parsed_names)
 
     def _record(self, r: Resolution, outcome: Optional[str], parsed) -> None:

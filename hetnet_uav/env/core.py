@@ -252,7 +252,8 @@ class SwarmEnv:
         return meta_observation(
             node_names=self.node_names, load=ln.load, quota=self.quota, haps_backhaul_bps=ln.haps_backhaul_bps,
             haps_capacity_bps=self.haps_capacity_bps, throughput_bps=ln.throughput_bps,
-            zone_of_uav=self.zone_of_uav(), serving=np.asarray(ln.serving), num_zones=self.num_zones,
+            zone_of_uav=self._zone if self._zone is not None else self.zone_of_uav(),  # set by the last _observe
+            serving=np.asarray(ln.serving), num_zones=self.num_zones,
             zone_names=self.zones.zone_names, zone_tbs=self.zones.zone_tbs, directives=self.haps.directives,
         )
 
@@ -273,13 +274,13 @@ class SwarmEnv:
         zone = self._zone if self._zone is not None else self.zone_of_uav()  # set by the last _observe
         return {
             "sim_time_s": self.sim_time_s, "step_count": self.step_count,
-            "pos_m": pos.copy(), "vel_mps": np.asarray(sw.vel_mps).copy(), "target_m": tgt.copy(),
+            "pos_m": pos.copy(), "vel_mps": np.array(sw.vel_mps), "target_m": tgt.copy(),
             "dist_to_target_m": np.linalg.norm(tgt - pos, axis=1),
             "neighbour_idx": nb_idx, "neighbour_dist_m": nb_dist, "neighbour_in_range": nb_mask,
             "nearest_dist_m": nb_dist[:, 0].copy(),
-            "serving": np.asarray(ln.serving).copy(), "wr_mbps": np.asarray(ln.wr_mbps).copy(),
-            "rate_bps": np.asarray(ln.rate_bps).copy(), "handover": np.asarray(ln.handover).copy(),
-            "sinr_db": np.asarray(ln.sinr_db).copy(), "load": np.asarray(ln.load).copy(),
+            "serving": np.array(ln.serving), "wr_mbps": np.array(ln.wr_mbps),
+            "rate_bps": np.array(ln.rate_bps), "handover": np.array(ln.handover),
+            "sinr_db": np.array(ln.sinr_db), "load": np.array(ln.load),
             "quota": self.quota.copy(), "node_names": list(self.node_names),
             "weights": self.weights.copy(), "flight_steps": self.metrics.steps.copy(),
             "zone": zone, "zone_names": list(self.zones.zone_names),
