@@ -1,0 +1,99 @@
+"""The compiled tick-path kernels give the same numbers as the numpy forms they replace."""
+
+import numpy as np
+import pytest
+
+from hetnet_uav.cognition.edge_agent import EdgeAgents
+from hetnet_uav.cognition.kernels import semantic_codes_kernel
+from hetnet_uav.cognition.memory import FewShotMemory
+from hetnet_uav.cognition.semantics import SemanticThresholds, discretize
+from hetnet_uav.env.kernels import nearest_neighbours_compiled
+from hetnet_uav.env.observation import nearest_neighbours
+from cognition_helpers import cfg_for
+
+needs_numba = pytest.mark.skipif(semantic_codes_kernel is None, reason="numba not installed")
+
+
+@needs_numba
+@pytest.mark.parametrize("m,k", [(1, 3), (2, 1), (5, 4), (30, 3), (30, 0)])
+def test_compiled_k_nearest_equals_numpy_and_brute_force(m, k):
+    rng = np.random.default_rng(m * 10 + k)
+    for _ in range(20):
+        pos = rng.uniform(0.0, 1000.0, (m, 3))
+        idx, dist, mask = nearest_neighbours_compiled(pos, k, 250.0)
+        ref = nearest_neighbours(pos, k, 250.0)
+        for got, want in zip((idx, dist, mask), ref):
+            assert got.dtype == want.dtype and np.array_equal(got, want)  # bit for bit
+        for i in range(m):  # brute force: sort the others by Euclidean distance
+            others = sorted((float(np.sqrt(((pos[j] - pos[i]) ** 2).sum())), j) for j in range(m) if j != i)
+            want_ids = [j for _, j in others[:k]] + [-1] * max(0, k - len(others))
+            assert idx[i].tolist() == want_ids
+            np.testing.assert_allclose(dist[i, : len(others[:k])], [d for d, _ in others[:k]], rtol=1e-12)
+            assert mask[i].tolist() == [d <= 250.0 for d in dist[i]]
+
+
+@needs_numba
+def test_compiled_semantic_codes_match_discretize_at_the_thresholds():
+    cfg = cfg_for(num_uavs=8)
+    agents = EdgeAgents(cfg, 8)
+    th = agents.th
+    ds, wf = th.d_safe_m, th.warning_factor
+    # neighbour distances around d_safe and warning_factor * d_safe, one out of range, one NaN
+    d = np.array([ds * 0.5, ds, wf * ds, np.nextafter(wf * ds, np.inf), 1e9, np.nan, ds * 2, 0.0])
+    ok = np.array([True, True, True, True, False, True, True, True])
+    wr = np.array([th.wr_stable_mbps, np.nextafter(th.wr_stable_mbps, 0), 0.0, -1e-9, np.nan, 50.0, -3.0, 1.0])
+    tgt = np.array([th.target_near_m, np.nextafter(th.target_near_m, np.inf), th.target_far_m,
+                    th.target_far_m + 1, 0.0, np.nan, 1e6, 10.0])
+    snap = {
+        "pos_m": np.zeros((8, 3)), "target_m": np.zeros((8, 3)), "dist_to_target_m": tgt,
+        "neighbour_idx": np.arange(1, 9)[:, None] % 8, "neighbour_dist_m": d[:, None],
+        "neighbour_in_range": ok[:, None], "wr_mbps": wr, "serving": np.arange(8) % 3,
+    }
+    sem = agents.semantic_state(snap)
+    in_range = ok & (d <= th.sensing_range_m)
+    ids_ref = np.where(in_range, snap["neighbour_idx"][:, 0], -1)
+    ref = discretize(np.zeros((8, 3)), tgt, wr, snap["serving"], th, (ids_ref, np.where(in_range, d, np.inf)))
+    for f in ("neighbour_id", "neighbour_dist_m", "neighbour_zone", "serving", "wr_mbps", "link_state",
+              "target_dist_m", "target_state"):
+        got, want = getattr(sem, f), getattr(ref, f)
+        assert got.dtype == want.dtype and np.array_equal(got, want, equal_nan=True), f
+    # the rules written out: Critical d < d_safe, Warning d <= wf d_safe, Safe beyond / none / NaN
+    assert sem.neighbour_zone.tolist() == [2, 1, 1, 0, 0, 0, 1, 2]
+    # Stable WR >= 20, Hand-over WR < 0, Degraded otherwise (NaN included)
+    assert sem.link_state.tolist() == [0, 1, 1, 2, 1, 0, 2, 1]
+    # Near <= target_near_m, Approaching <= target_far_m, Far beyond (NaN: Far)
+    assert sem.target_state.tolist() == [2, 1, 1, 0, 2, 0, 0, 2]
+
+
+@needs_numba
+def test_compiled_memory_open_close_equal_numpy():
+    rng = np.random.default_rng(3)
+    m, cap = 6, 4
+    fast, ref = FewShotMemory(m, cap, 6), FewShotMemory(m, cap, 6, use_numba=False)
+    assert fast.use_numba and not ref.use_numba
+    for t in range(15):  # wraps the ring buffers several times; subsets, scalar codes, NaN, crashes
+        idx = np.sort(rng.choice(m, size=int(rng.integers(1, m + 1)), replace=False))
+        kin = rng.normal(size=(idx.size, 6))
+        codes = (rng.integers(0, 3, idx.size).astype(np.int8), np.int8(t % 3), rng.integers(0, 3, idx.size))
+        for mem in (fast, ref):
+            mem.open(idx, kin, *codes)
+        close = np.sort(rng.choice(m, size=int(rng.integers(1, m + 1)), replace=False))
+        out = rng.normal(-5.0, 10.0, close.size)
+        out[rng.random(close.size) < 0.2] = np.nan
+        crashed = rng.random(close.size) < 0.3
+        w = rng.dirichlet(np.ones(3), close.size)
+        slot = fast._open_slot[close].copy()
+        for mem in (fast, ref):
+            mem.close(close, out, crashed, w, -10.0)
+        # written out: an open experience closes with success = not crashed and outcome >= rho
+        has = slot >= 0
+        u, s_ = close[has], slot[has]
+        assert fast.valid[u, s_].all()
+        assert fast.usable[u, s_].tolist() == [bool(not c and o >= -10.0) for c, o in zip(crashed[has], out[has])]
+        np.testing.assert_array_equal(fast.weights[u, s_], w[has])
+        for f in ("kin", "kin_sq", "neighbour_zone", "link_state", "target_state", "weights", "outcome",
+                  "success", "valid", "usable", "count", "_open_slot"):
+            assert np.array_equal(getattr(fast, f), getattr(ref, f), equal_nan=True), (t, f)
+    q = rng.normal(size=(m, 6))
+    for a, b in zip(fast.retrieve(np.arange(m), q, 3), ref.retrieve(np.arange(m), q, 3)):
+        assert np.array_equal(a, b)
