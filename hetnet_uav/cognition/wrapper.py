@@ -197,10 +197,12 @@ class CognitiveSwarmEnv:
         if hr is not None:
             self._haps_reward_sum += float(hr)
             self._haps_reward_n += 1
-        ended = np.logical_or(terminated, truncated)
-        if np.count_nonzero(ended):  # cheaper than ndarray.any() on this per-step path
+        if np.count_nonzero(terminated) or np.count_nonzero(truncated):  # cheaper than .any()
+            ended = np.logical_or(terminated, truncated)
             idx = np.flatnonzero(ended)
             self._end_flights(idx, info.get("episodes", ()), np.asarray(terminated, dtype=bool)[idx], step)
+        else:
+            ended = self._no_crash  # all False (read-only)
         if self._quiet_step(step):  # 19 of 20 steps: the info keys are the defaults
             info.update(self._quiet_extra)
         else:
@@ -260,8 +262,8 @@ class CognitiveSwarmEnv:
         return (
             step % self.n_llm != 0
             and step % self.n_haps != 0
-            and not (self.edge_sched is not None and self.edge_sched.has_work(step))
-            and not (self.haps_sched is not None and self.haps_sched.has_work(step))
+            and not (self.edge_sched is not None and self.edge_sched.pending and self.edge_sched.has_work(step))
+            and not (self.haps_sched is not None and self.haps_sched.pending and self.haps_sched.has_work(step))
         )
 
     def _set_directives(self, codes) -> None:
