@@ -31,6 +31,8 @@ class FewShotMemory:
     :param num_uavs: M
     :param capacity: experiences kept per UAV (oldest overwritten)
     :param kin_dim: length of the kinematic state vector
+    :param use_numba: open/close through the compiled kernels of :mod:`.kernels` (same result
+        as the numpy path, which is kept as the reference and the fallback without numba)
     """
 
     def __init__(self, num_uavs: int, capacity: int, kin_dim: int = 6, use_numba: bool = True):
