@@ -140,11 +140,15 @@ def test_replay_without_transcript_is_a_config_error():
     from hetnet_uav.cognition import wrap_env
     from hetnet_uav.config import ConfigError
 
-    for over in [(), ("llm.edge.transcript=/nonexistent/llm_transcript.jsonl",)]:
-        cfg = cfg_for("llm=replay", *over, num_uavs=2)
-        with pytest.raises(ConfigError, match="llm.edge.transcript") as err:
-            wrap_env(FakeSwarmEnv(num_uavs=2), cfg, None)
-        assert "\n" not in str(err.value)
+    # No transcript at all: the config itself is rejected, before any env is built.
+    with pytest.raises(ConfigError, match="llm.edge.transcript") as err:
+        cfg_for("llm=replay", num_uavs=2)
+    assert "\n" not in str(err.value)
+    # A transcript path that does not exist: rejected when the backend is built.
+    cfg = cfg_for("llm=replay", "llm.edge.transcript=/nonexistent/llm_transcript.jsonl", num_uavs=2)
+    with pytest.raises(ConfigError, match="llm.edge.transcript") as err:
+        wrap_env(FakeSwarmEnv(num_uavs=2), cfg, None)
+    assert "\n" not in str(err.value)
     with pytest.raises(FileNotFoundError, match="llm.edge.transcript"):
         ReplayBackend("/nonexistent/llm_transcript.jsonl", "edge")
 
