@@ -320,7 +320,29 @@ def test_recall_returns_strongest_haps_users_while_home_tbs_has_room(cfg):
     assert not forbidden[4:].any()
     full = np.array([5, 1, 4])
     forced_full, forbidden_full = h.override(zone, serving, full, sinr)
-    assert (forced_full == -1).all() and not forbidden_full.any()
+    assert (forced_full == -1).all()  # no room: nobody is moved ...
+    assert forbidden_full[3, 2] and not forbidden_full[0, 2]  # ... but the HAPS stays barred to UAV 3
+    assert not forbidden_full[4:].any()
+
+
+def test_recall_does_not_ping_pong_a_uav_that_asks_for_the_haps(cfg):
+    """Closed loop: a zone UAV keeps requesting the HAPS under Recall; once recalled to the home
+    TBS (which it fills up) it must stay there, not alternate HAPS / TBS every step."""
+    h = _haps(cfg)
+    zone = np.zeros(5, dtype=np.int64)
+    serving = np.array([0, 0, 0, 0, 2])  # home TBS-1 has 4 of 5 places; UAV 4 is on the HAPS
+    sinr = np.zeros((5, 3))
+    h.set(np.array([RECALL, 0]))
+    history = []
+    for _ in range(6):
+        load = np.bincount(serving, minlength=3)
+        forced, forbidden = h.override(zone, serving, load, sinr)
+        requested = serving.copy()
+        requested[4] = 2  # UAV 4's policy always asks for the HAPS
+        new = np.where(forced >= 0, forced, np.where(forbidden[np.arange(5), requested], serving, requested))
+        history.append(int(new[4]))
+        serving = new
+    assert history == [0, 0, 0, 0, 0, 0]
 
 
 def test_idle_and_invalid_directives(cfg):

@@ -9,9 +9,9 @@ Directives (``apply_haps_directive``), each persisting until replaced:
   weakest SINR to c are moved (forced) to the best-SINR node that still has room
   (n < Q, not congested, not c) -- a neighbouring TBS or the HAPS; the HAPS if none has room.
 - ``2 Recall``: let h be the zone's home TBS and R_h = floor(f_rec * Q_h) - n_h its room
-  (``env.haps.recall_load_fraction``). While R_h > 0, UAVs in the zone may not request the
-  HAPS, and the R_h zone UAVs on the HAPS with the strongest SINR to h are moved to h.
-  No-op for a zone without a home TBS (B = 0).
+  (``env.haps.recall_load_fraction``). While R_h > 0, the R_h zone UAVs on the HAPS with the strongest SINR to h are moved to h.
+  UAVs of the zone may not request the HAPS while Recall lasts, even once h is full
+  (UAVs already on the HAPS may stay). No-op for a zone without a home TBS (B = 0).
 
 The override is recomputed every control step from the previous step's association and
 loads, and handed to the radio model (``ITNTN.set_override``), whose admission has the
@@ -106,7 +106,10 @@ class HapsDirectives:
             hc = np.maximum(home, 0)
             room = np.where(home >= 0, self.fill[hc] - load[hc], 0)
             open_ = rec & (room > 0)
-            forbidden[open_, h] = True
+            # Recall bars the HAPS to the zone's UAVs whether or not its TBS has room left:
+            # lifting the bar once the TBS is full lets a UAV that was just recalled request
+            # the HAPS again, and the next step recalls it again (ping-pong, a handover a step).
+            forbidden[rec & (home >= 0), h] = True
             cand = np.flatnonzero(open_ & (serving == h))
             if cand.size:
                 g = home[cand]
