@@ -157,10 +157,16 @@ class PhysicsBackend(abc.ABC):
         self.rpm = np.zeros((m, 4))
         self.diverged = np.zeros(m, dtype=bool)
 
-    @abc.abstractmethod
     def set_state(self, idx: np.ndarray, pos_m: np.ndarray, quat_xyzw: np.ndarray,
                   vel_mps: np.ndarray, rates_rps: np.ndarray) -> None:
         """Overwrite the state of UAVs ``idx (k,)`` (arrays ``(k,3)``/``(k,4)``)."""
+        idx, p, q, v, w = self._as_state(idx, pos_m, quat_xyzw, vel_mps, rates_rps, self.num_uavs)
+        self.pos_m[idx], self.quat_xyzw[idx], self.vel_mps[idx], self.rates_rps[idx] = p, q, v, w
+        self.diverged[idx] = False
+        self._write(idx)
+
+    def _write(self, idx: np.ndarray) -> None:
+        """Push the state of UAVs ``idx`` into an external engine (pybullet); none for ``dyn``."""
 
     @abc.abstractmethod
     def step(self, rpm: np.ndarray) -> None:

@@ -114,10 +114,6 @@ class DynBackend(PhysicsBackend):
         self._p = _params(airframe, physics_cfg)
         self._max_rpm = airframe.max_rpm
 
-    def set_state(self, idx, pos_m, quat_xyzw, vel_mps, rates_rps) -> None:
-        idx, p, q, v, w = self._as_state(idx, pos_m, quat_xyzw, vel_mps, rates_rps, self.num_uavs)
-        self.pos_m[idx], self.quat_xyzw[idx], self.vel_mps[idx], self.rates_rps[idx] = p, q, v, w
-        self.diverged[idx] = False
 
     def step(self, rpm: np.ndarray) -> None:
         rpm = check_rpm(rpm, self.num_uavs, self._max_rpm)

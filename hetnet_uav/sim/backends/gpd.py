@@ -190,11 +190,6 @@ class GPDBackend(PhysicsBackend):
         self.rates_rps[:] = np.einsum("kji,kj->ki", rotmat(self.quat_xyzw), env.ang_v)
 
     # ---- interface -----------------------------------------------------------------------
-    def set_state(self, idx, pos_m, quat_xyzw, vel_mps, rates_rps) -> None:
-        idx, pos, q, v, w = self._as_state(idx, pos_m, quat_xyzw, vel_mps, rates_rps, self.num_uavs)
-        self.pos_m[idx], self.quat_xyzw[idx], self.vel_mps[idx], self.rates_rps[idx] = pos, q, v, w
-        self.diverged[idx] = False
-        self._write(idx)
 
     def step(self, rpm: np.ndarray) -> None:
         if self._env is None:

@@ -194,11 +194,6 @@ class PyBulletBackend(PhysicsBackend):
         return a[:, :3], a[:, 3:]
 
     # ---- interface -----------------------------------------------------------------------
-    def set_state(self, idx, pos_m, quat_xyzw, vel_mps, rates_rps) -> None:
-        idx, pos, q, v, w = self._as_state(idx, pos_m, quat_xyzw, vel_mps, rates_rps, self.num_uavs)
-        self.pos_m[idx], self.quat_xyzw[idx], self.vel_mps[idx], self.rates_rps[idx] = pos, q, v, w
-        self.diverged[idx] = False
-        self._write(idx)
 
     def step(self, rpm: np.ndarray) -> None:
         self.step_unchecked(check_rpm(rpm, self.num_uavs, self._max_rpm))
