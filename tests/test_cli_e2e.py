@@ -69,3 +69,20 @@ def test_user_mistakes_are_one_line(tmp_path):
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
     proc = uav_hier("train", "resume=true", f"run_dir={tmp_path}", cwd=tmp_path, expect=2)
     assert "not a run directory" in proc.stderr
+
+
+def test_shell_completion_completes_commands_and_config_keys(tmp_path):
+    import os
+
+    def query(line: str) -> str:
+        env = {**os.environ, "COMP_LINE": line, "COMP_POINT": str(len(line))}
+        proc = subprocess.run([sys.executable, "-m", "hetnet_uav", "-sc", "query=bash"], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        return proc.stdout
+
+    assert query("uav-hier tr").split() == ["train"]
+    assert set(query("uav-hier train scenario.num_").split()) == {"scenario.num_tbs=", "scenario.num_uavs="}
+    assert "physics=pybullet" in query("uav-hier train physics=").split()
+    script = uav_hier("train", "--shell-completion", "install=bash", cwd=tmp_path).stdout
+    assert script.rstrip().endswith("hydra_bash_completion uav-hier")

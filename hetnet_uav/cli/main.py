@@ -126,7 +126,8 @@ def _run_hydra(command: str, argv: List[str], fn: Callable, extra: List[str] | N
         _err(f"uav-hier {command}: {problem}")
         return EXIT_USER_ERROR
     register_configs()
-    sys.argv = [f"uav-hier {command}", *argv, *extra]
+    # argv[0] is what Hydra's shell-completion script registers: the program, not "uav-hier train".
+    sys.argv = ["uav-hier", *argv, *extra]
     app = hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")(_wrap_task(command, fn))
     try:
         app()
@@ -284,6 +285,35 @@ def _print_records(records: list[dict]) -> None:
             print(r)
 
 
+# --------------------------------------------------------------------------- shell completion
+def _complete(rest: List[str]) -> int:
+    """Answer the query of Hydra's completion script (``uav-hier -sc query=bash``).
+
+    The script sends the whole line (``COMP_LINE``); the command word is completed here and
+    the rest is handed to that command's Hydra app with the command word removed, so Hydra
+    completes config groups and keys as for any Hydra app. Install it with
+    ``eval "$(uav-hier train -sc install=bash)"``.
+    """
+    line = os.environ.get("COMP_LINE", "")
+    point = int(os.environ.get("COMP_POINT", len(line)))
+    words = line[:point].split()
+    completing_command = len(words) <= 1 or (len(words) == 2 and not line[:point].endswith(" "))
+    if completing_command:
+        prefix = words[1] if len(words) == 2 else ""
+        print(" ".join(c for c in COMMANDS if c.startswith(prefix)))
+        return 0
+    command = words[1]
+    if command == "bench":
+        print(" ".join(sorted(BENCH_MODULES)) + " --json --num-uavs --backends --quick")
+        return 0
+    if command not in ("train", "eval", "render"):
+        return 0
+    start = line.index(command, len(words[0]))
+    os.environ["COMP_LINE"] = line[:start] + line[start + len(command) + 1:]
+    os.environ["COMP_POINT"] = str(max(0, point - len(command) - 1))
+    return _run_hydra(command, ["--shell-completion", *(rest or ["query=bash"])], _task_train)
+
+
 # --------------------------------------------------------------------------- entry point
 def main(argv: List[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -294,6 +324,8 @@ def main(argv: List[str] | None = None) -> int:
         print(f"uav-hier {__version__}")
         return 0
     command, rest = argv[0], argv[1:]
+    if command in ("-sc", "--shell-completion"):
+        return _complete(rest)
     if command not in COMMANDS:
         _err(f"uav-hier: unknown command '{command}'; allowed: {', '.join(COMMANDS)}")
         return EXIT_USER_ERROR
