@@ -1,7 +1,7 @@
-# Minutes on a laptop.
+# Minutes on a laptop: ~2.5 min for ddqn at M = 20 on 2 cores, evaluation included.
 profile: quick
-total_uav_steps: 200000
-checkpoint_every_uav_steps: 50000
+total_uav_steps: 1000000
+checkpoint_every_uav_steps: 250000
 eval_seeds: [1000, 1001, 1002]
 eval_duration_s: 60.0
 steps_csv_every_s: 1.0
