@@ -17,6 +17,14 @@ from numba import njit
 INTEGRATE_BELOW_MPS = 1.0  # conditional integration of the velocity PI (see control.py)
 
 
+@njit(cache=True, inline="always")
+def _rotmat(qx, qy, qz, qw):  # pragma: no cover - compiled
+    """Body -> world rotation matrix of a unit quaternion [x, y, z, w], row-major (9 floats)."""
+    return (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw),
+            2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw),
+            2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy))
+
+
 def _dyn_kernel(pos, quat, vel, rates, rpm, n_sub, h, p, diverged):  # pragma: no cover - compiled
     """Advance every UAV ``n_sub`` substeps of ``h`` s in place (loop compiled by numba)."""
     mass, g, kf, km, l = p[0], p[1], p[2], p[3], p[4]
@@ -36,15 +44,7 @@ def _dyn_kernel(pos, quat, vel, rates, rpm, n_sub, h, p, diverged):  # pragma: n
         wsum = (rpm[m, 0] + rpm[m, 1] + rpm[m, 2] + rpm[m, 3]) * (2.0 * math.pi / 60.0)
         for _ in range(n_sub):
             # rotation matrix (body -> world)
-            r00 = 1 - 2 * (qy * qy + qz * qz)
-            r01 = 2 * (qx * qy - qz * qw)
-            r02 = 2 * (qx * qz + qy * qw)
-            r10 = 2 * (qx * qy + qz * qw)
-            r11 = 1 - 2 * (qx * qx + qz * qz)
-            r12 = 2 * (qy * qz - qx * qw)
-            r20 = 2 * (qx * qz - qy * qw)
-            r21 = 2 * (qy * qz + qx * qw)
-            r22 = 1 - 2 * (qx * qx + qy * qy)
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotmat(qx, qy, qz, qw)
             g0, g1, g2, g3 = 0.0, 0.0, 0.0, 0.0
             if ge_on > 0.0 and r22 > 0.0:
                 # prop heights: hub (+-l, +-l, 0) in the body frame -> world z
@@ -160,15 +160,7 @@ def _pid_kernel(vel, quat, rates, v_cmd, integ, g, rpm_out):  # pragma: no cover
             a[0] *= hmax / hxy
             a[1] *= hmax / hxy
         qx, qy, qz, qw = quat[m, 0], quat[m, 1], quat[m, 2], quat[m, 3]
-        r00 = 1 - 2 * (qy * qy + qz * qz)
-        r01 = 2 * (qx * qy - qz * qw)
-        r02 = 2 * (qx * qz + qy * qw)
-        r10 = 2 * (qx * qy + qz * qw)
-        r11 = 1 - 2 * (qx * qx + qz * qz)
-        r12 = 2 * (qy * qz - qx * qw)
-        r20 = 2 * (qx * qz - qy * qw)
-        r21 = 2 * (qy * qz + qx * qw)
-        r22 = 1 - 2 * (qx * qx + qy * qy)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotmat(qx, qy, qz, qw)
         thrust = mass * (a[0] * r02 + a[1] * r12 + a[2] * r22)
         thrust = max(thrust, 0.0)
         an = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
