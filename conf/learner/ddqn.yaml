@@ -18,3 +18,8 @@ net_arch: [256, 256]
 q_head: factored             # Q = V + A_mot(primitive) + A_tele(node) (docs/modeling/learn.md); flat: one 35-way head
 tele_hysteresis: 0.1         # A3-like offset on the learned node advantage [Q units] (docs/modeling/learn.md)
 max_grad_norm: 10.0
+shield:                      # separation shield after the policy (docs/modeling/learn.md); the policy still picks the node
+  enabled: true
+  margin_factor: 2.0         # replace a primitive whose predicted closest approach is < 2 d_safe (as method=scripted)
+  horizon_s: 2.0             # constant-velocity look-ahead [s]
+  bounds_margin_m: 2.0       # keep 2 m inside the airspace after the look-ahead

@@ -2,10 +2,20 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import List
 
 from .fields import bounded
+
+
+@dataclass
+class ShieldConfig:
+    """The separation shield after the policy (``learn/shield.py``)."""
+
+    enabled: bool = False
+    margin_factor: float = bounded(2.0, gt=0.0, le=20.0)  # closest approach kept to every neighbour [d_safe]
+    horizon_s: float = bounded(2.0, gt=0.0, le=10.0)  # look-ahead of the closest-approach prediction [s]
+    bounds_margin_m: float = bounded(2.0, ge=0.0)  # distance kept from the airspace faces after horizon_s [m]
 
 
 @dataclass
@@ -21,6 +31,7 @@ class LearnerConfig:
     n_steps: int = bounded(1, ge=1, le=100)  # n-step returns (ddqn; SB3's n-step replay)
     q_head: str = bounded("flat", choices=["flat", "factored"])  # ddqn: V + A_mot(p) + A_tele(c), or one flat head
     tele_hysteresis: float = bounded(0.0, ge=0.0)  # factored ddqn: leave the serving node only for A_tele gain > this
+    shield: ShieldConfig = field(default_factory=ShieldConfig)  # separation shield on every action taken
     buffer_size: int = bounded(ge=1)
     batch_size: int = bounded(ge=1)
     learning_starts: int = bounded(ge=0)

@@ -27,6 +27,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from .exploration import CachedModeMixin, TargetSyncMixin, as_obs_batch, epsilon_greedy, replay_too_small
+from .shield import ShieldMixin
 
 
 class FactoredQNetwork(QNetwork):
@@ -111,7 +112,7 @@ def double_dqn_target(
     return rewards + (1.0 - dones) * discounts * next_q
 
 
-class DoubleDQN(TargetSyncMixin, DQN):
+class DoubleDQN(ShieldMixin, TargetSyncMixin, DQN):
     """SB3 DQN with the Double-DQN target; every constructor argument is SB3's.
 
     One network is shared by all VecEnv slots (UAVs): each UAV transition goes into the
@@ -149,11 +150,12 @@ class DoubleDQN(TargetSyncMixin, DQN):
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         """Greedy actions ``(n,)``; with ``deterministic=False`` each slot explores with
-        probability ``exploration_rate`` on its own (SB3 draws one coin per batch)."""
+        probability ``exploration_rate`` on its own (SB3 draws one coin per batch). The
+        separation shield (if any) comes last."""
         action = self.greedy_actions(observation)
         if not deterministic:
             action = epsilon_greedy(action, self.exploration_rate, int(self.action_space.n))
-        return action, state
+        return self.apply_shield(observation, action), state
 
     def compute_target(self, replay_data) -> th.Tensor:
         """Double-DQN target ``(B, 1)`` for a replay batch (no gradient)."""

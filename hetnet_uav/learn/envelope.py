@@ -39,6 +39,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from .exploration import CachedModeMixin, TargetSyncMixin, as_obs_batch, epsilon_greedy, replay_too_small
+from .shield import ShieldMixin
 
 
 # ----------------------------------------------------------------------------- replay buffer
@@ -205,7 +206,7 @@ def envelope_target(
 
 
 # ----------------------------------------------------------------------------- algorithm
-class EnvelopeMORL(TargetSyncMixin, DQN):
+class EnvelopeMORL(ShieldMixin, TargetSyncMixin, DQN):
     """Envelope MORL with SB3's surface (``learn``, ``predict``, ``save``, ``load``, callbacks, logger).
 
     :param reward_dim: K objectives (3).
@@ -293,11 +294,11 @@ class EnvelopeMORL(TargetSyncMixin, DQN):
             action = action[0]
         if not deterministic:
             action = epsilon_greedy(action, self.exploration_rate, int(self.action_space.n))
-        return action, state
+        return self.apply_shield(observation, action), state
 
     def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
         if self.num_timesteps < learning_starts:
-            action = np.array([self.action_space.sample() for _ in range(n_envs)])
+            action = self.apply_shield(self._last_obs, np.array([self.action_space.sample() for _ in range(n_envs)]))
         else:
             action, _ = self.predict(self._last_obs, deterministic=False, weights=self._slot_weights)
         return action, action

@@ -12,6 +12,7 @@ from stable_baselines3.common.logger import configure
 
 from .ddqn import DoubleDQN
 from .envelope import EnvelopeMORL
+from .shield import SeparationShield
 
 LEARNERS = {"ddqn": DoubleDQN, "envelope": EnvelopeMORL}
 
@@ -128,9 +129,6 @@ def configure_acting(model, cfg, env=None) -> None:
     """Settings that live outside SB3's constructor: the target-update unit and, for the
     factored DDQN head, the handover hysteresis and where the serving one-hot is in o_t."""
     model.target_update_unit = str(cfg.learner.get("target_update_unit", "gradient_steps"))
-    if not isinstance(model, DoubleDQN):
-        return
-    model.tele_hysteresis = float(cfg.learner.get("tele_hysteresis", 0.0))
     core = getattr(env, "env", env) if env is not None else None
     builder = getattr(core, "obs_builder", None) if core is not None else None
     if builder is None:  # load without an env: rebuild the layout from the config
@@ -138,8 +136,23 @@ def configure_acting(model, cfg, env=None) -> None:
 
         builder = ObservationBuilder(cfg.env.observation, list(cfg.scenario.airspace_size_m),
                                      int(cfg.scenario.num_tbs) + 1)
+    model.shield = make_shield(cfg, builder)
+    if not isinstance(model, DoubleDQN):
+        return
+    model.tele_hysteresis = float(cfg.learner.get("tele_hysteresis", 0.0))
     link = builder.slices.get("link")
     model.serving_obs_slice = (int(link.start), int(builder.num_nodes)) if link is not None else None
+
+
+def make_shield(cfg, obs_builder) -> SeparationShield | None:
+    """The :class:`SeparationShield` of ``learner.shield`` (None when disabled)."""
+    shield_cfg = cfg.learner.get("shield")
+    if shield_cfg is None or not bool(shield_cfg.get("enabled", False)):
+        return None
+    from hetnet_uav.sim.primitives import PrimitiveTable
+
+    velocity_mps = PrimitiveTable(cfg.physics.controller).velocity_mps
+    return SeparationShield.from_config(shield_cfg, obs_builder, velocity_mps, float(cfg.scenario.d_safe_m))
 
 
 def load_learner(cfg, path: str | os.PathLike, vec_env=None, run_dir: str | os.PathLike | None = None):
