@@ -130,3 +130,37 @@ def test_shield_can_be_switched_off():
     cfg = compose(OV + ["learner.shield.enabled=false"])
     model = make_learner(cfg, SwarmVecEnv(SwarmEnv(cfg)))
     assert model.shield is None
+
+
+def test_bootstrap_picks_only_actions_the_shield_allows():
+    """DDQN: the target's argmax over Q_online(s', .) skips actions the shield would replace in s'
+    (head-on: +x); Envelope: the same mask on its (a', w') search."""
+    import torch as th
+
+    from hetnet_uav.learn.ddqn import double_dqn_target
+    from hetnet_uav.learn.envelope import envelope_target
+    from hetnet_uav.learn.shield import ShieldMixin
+
+    cfg, env, obs = _head_on(gap_m=20.0)
+    holder = ShieldMixin()
+    holder.shield = make_shield(cfg, env.obs_builder)
+    names, n_act = list(env.primitive_names), env.n_actions
+    plus_x, minus_x = names.index("+x"), names.index("-x")
+    next_obs = th.as_tensor(obs[:1])
+    q_online = th.zeros(1, n_act)
+    q_online[0, plus_x] = 10.0  # the unshielded argmax
+    q_online[0, minus_x] = 5.0  # allowed (the gap stays 20 m)
+    q_target = th.arange(n_act, dtype=th.float32).reshape(1, -1)  # value = action id
+    masked = holder.shielded_next_q(next_obs, q_online)
+    y = double_dqn_target(th.zeros(1, 1), th.zeros(1, 1), 1.0, masked, q_target)
+    assert y.item() == pytest.approx(float(minus_x))
+    assert double_dqn_target(th.zeros(1, 1), th.zeros(1, 1), 1.0, q_online, q_target).item() == pytest.approx(plus_x)
+    # envelope: B = 1, I = 1 preference, A actions, K = 3
+    q_sel = th.zeros(1, 1, n_act, 3)
+    q_sel[0, 0, plus_x] = 10.0
+    q_sel[0, 0, minus_x] = 5.0
+    q_eval = th.arange(n_act, dtype=th.float32).reshape(1, 1, n_act, 1).expand(1, 1, n_act, 3)
+    allowed = th.as_tensor(holder.shield.allowed_actions(obs[:1]))
+    w = th.tensor([[0.0, 0.5, 0.5]])  # a zero weight must not turn -inf into NaN
+    y_env = envelope_target(th.zeros(1, 3), th.zeros(1, 1), 1.0, w, q_sel, q_eval, allowed)
+    assert th.allclose(y_env, th.full((1, 1, 3), float(minus_x)))

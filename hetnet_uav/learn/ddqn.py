@@ -161,7 +161,7 @@ class DoubleDQN(ShieldMixin, TargetSyncMixin, DQN):
         """Double-DQN target ``(B, 1)`` for a replay batch (no gradient)."""
         discounts = replay_data.discounts if getattr(replay_data, "discounts", None) is not None else self.gamma
         with th.no_grad():
-            next_q_online = self.q_net(replay_data.next_observations)
+            next_q_online = self.shielded_next_q(replay_data.next_observations, self.q_net(replay_data.next_observations))
             next_q_target = self.q_net_target(replay_data.next_observations)
             return double_dqn_target(replay_data.rewards, replay_data.dones, discounts, next_q_online, next_q_target)
 

@@ -185,6 +185,7 @@ def envelope_target(
     weights: th.Tensor,
     next_q_select: th.Tensor,
     next_q_eval: th.Tensor,
+    allowed: th.Tensor | None = None,
 ) -> th.Tensor:
     """The envelope TD target for each (transition, preference) pair.
 
@@ -195,10 +196,14 @@ def envelope_target(
     :param next_q_select: ``(B, I, A, K)`` ``Q(s'_b, a, w'_i)`` that picks ``(a*, w'*)`` per (b, j)
         (online network: Double-DQN style; pass the target network's values for the original).
     :param next_q_eval: ``(B, I, A, K)`` target-network values evaluated at the pick.
+    :param allowed: optional ``(B, A)`` bool, the actions that may be picked in s'_b (the shield's).
     :return: ``(B, J, K)`` targets ``y_bj = r_b + gamma (1 - d_b) Q_eval(s'_b, a*, w'*)``.
     """
     b, i, a, k = next_q_select.shape
-    scal = th.einsum("biak,jk->bjia", next_q_select, weights).reshape(b, weights.shape[0], i * a)
+    scal = th.einsum("biak,jk->bjia", next_q_select, weights)
+    if allowed is not None:
+        scal = scal.masked_fill(~allowed[:, None, None, :], float("-inf"))
+    scal = scal.reshape(b, weights.shape[0], i * a)
     best = scal.argmax(dim=2)  # (B, J) flat index over (w', a')
     flat_eval = next_q_eval.reshape(b, i * a, k)
     picked = th.gather(flat_eval, 1, best.unsqueeze(-1).expand(-1, -1, k))  # (B, J, K)
@@ -333,7 +338,11 @@ class EnvelopeMORL(ShieldMixin, TargetSyncMixin, DQN):
         with th.no_grad():
             q_eval = self.q_net_target(obs_rep, w_rep).view(b, n_w, -1, self.reward_dim)
             q_sel = self.q_net(obs_rep, w_rep).view(b, n_w, -1, self.reward_dim) if self.double_q else q_eval
-            return envelope_target(replay_data.reward_vectors, replay_data.dones, self.gamma, weights, q_sel, q_eval)
+            allowed = None
+            if self.shield is not None:  # bootstrap only from actions the shield lets the UAV fly in s'
+                allowed = th.as_tensor(self.shield.allowed_actions(obs.cpu().numpy()), device=obs.device)
+            return envelope_target(replay_data.reward_vectors, replay_data.dones, self.gamma, weights, q_sel, q_eval,
+                                   allowed)
 
     def loss(self, replay_data: MOReplayBufferSamples, weights: th.Tensor, lam: float):
         """Homotopy loss and its two parts ``(loss, L_A, L_B)`` for preferences ``weights (J, K)``."""

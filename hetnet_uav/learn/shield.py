@@ -23,6 +23,7 @@ primitive with the largest closest approach.
 from __future__ import annotations
 
 import numpy as np
+import torch as th
 
 
 class SeparationShield:
@@ -114,6 +115,13 @@ class SeparationShield:
         h = rel / np.maximum(np.linalg.norm(rel, axis=1, keepdims=True), 1e-9)
         return np.stack([h[:, 1], -h[:, 0]], axis=1)
 
+    def allowed_actions(self, obs: np.ndarray) -> np.ndarray:
+        """``(n, P * N)`` bool: the flat actions the shield lets through unchanged in ``obs (n, D)``
+        (a row with none allowed allows all: the shield then flies its fallback, not a choice)."""
+        allowed = (self.closest_approach_m(obs) >= self.margin_m) & self.inside_bounds(obs)
+        allowed[~allowed.any(axis=1)] = True
+        return np.repeat(allowed, self.num_nodes, axis=1)
+
     # ------------------------------------------------------------------ the shield
     def __call__(self, obs, actions) -> np.ndarray:
         obs = np.asarray(obs)
@@ -166,6 +174,16 @@ class ShieldMixin:
         if self.num_timesteps < learning_starts:  # the warm-up skips predict
             action = buffer_action = self.apply_shield(self._last_obs, action)
         return action, buffer_action
+
+    def shielded_next_q(self, next_observations, next_q_select):
+        """``next_q_select (B, A)`` with actions the shield would replace in s' set to -inf, so
+        the bootstrap's argmax picks only actions the UAV can fly there (Alshiekh et al.'s
+        shielded update); unchanged without a shield."""
+        if self.shield is None:
+            return next_q_select
+        allowed = th.as_tensor(self.shield.allowed_actions(next_observations.detach().cpu().numpy()),
+                               device=next_q_select.device)
+        return next_q_select.masked_fill(~allowed, float("-inf"))
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "shield"]  # rebuilt from the config at load
