@@ -18,9 +18,13 @@ weights            3          alpha (on the simplex)
 haps_directive     3          one-hot of the directive (Idle, Offload, Recall) of the zone
 target_near        3          (x_target - x) / target_near_scale_m (20 m): the last metres of the
                               approach, which ``target`` squeezes into 0.01-wide features
+node_rates         N          the rate the UAV would get on each node at the current loads,
+                              B_c / n_c' log2(1 + SINR_c) (n_c' counting the UAV; HAPS at most
+                              C_max / n_H'), / rate_scale: what SINR and load imply, in one number
 =================  =========  =====================================================
 
-``target_near`` comes last and is filled in numpy after either path (3 columns, no kernel change).
+``target_near`` and ``node_rates`` come last and are filled in numpy after either path (no kernel
+change).
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ import numpy as np
 
 GROUP_ORDER = (
     "own_state", "attitude", "target", "neighbours", "link",
-    "node_measurements", "node_loads", "weights", "haps_directive", "target_near",
+    "node_measurements", "node_loads", "weights", "haps_directive", "target_near", "node_rates",
 )
 _KERNEL_GROUPS = GROUP_ORDER[:9]  # the compiled kernel's groups, in its order
 
@@ -117,6 +121,7 @@ class ObservationBuilder:
         widths = {
             "own_state": 6, "attitude": 7, "target": 4, "neighbours": 7 * self.k, "link": n + 1,
             "node_measurements": 2 * n, "node_loads": n, "weights": 3, "haps_directive": 3, "target_near": 3,
+            "node_rates": n,
         }
         self.target_near_scale = float(obs_cfg.get("target_near_scale_m", 20.0))
         self.slices: dict[str, slice] = {}
@@ -153,11 +158,37 @@ class ObservationBuilder:
             return self._fill_target_near(x, self._build_compiled(x))
         return self.build_numpy(x, neighbours)
 
+    def set_rate_model(self, bandwidth_hz, haps_index: int, haps_capacity_bps: float) -> None:
+        """Node bandwidths ``(N,)`` [Hz] and the HAPS backhaul cap [bit/s] of the ``node_rates`` group."""
+        bw = np.asarray(bandwidth_hz, dtype=np.float64).reshape(-1)
+        self._bandwidth_hz = np.full(self.num_nodes, float(bw[0])) if bw.size == 1 else bw
+        self._haps_index = int(haps_index)
+        self._haps_cap_bps = float(haps_capacity_bps)
+
+    def node_rates_mbps(self, x: ObservationInputs) -> np.ndarray:
+        """``(M, N)`` rate each UAV would get on each node at the current loads [Mbps] (the
+        A3 estimate of ``learn.reference.A3Association``)."""
+        m, n = np.shape(x.sinr_db)
+        users = np.broadcast_to(np.asarray(x.load, dtype=np.float64) + 1.0, (m, n)).copy()
+        users[np.arange(m), np.asarray(x.serving, dtype=np.int64)] -= 1.0  # its own node already counts it
+        users = np.maximum(users, 1.0)
+        with np.errstate(over="ignore"):
+            rate = self._bandwidth_hz[None, :] / users * np.log2(1.0 + 10.0 ** (np.asarray(x.sinr_db) / 10.0))
+        h = self._haps_index
+        rate[:, h] = np.minimum(rate[:, h], self._haps_cap_bps / users[:, h])
+        return rate * 1e-6
+
     def _fill_target_near(self, x: ObservationInputs, out: np.ndarray) -> np.ndarray:
-        """The ``target_near`` columns (both paths): relative target / target_near_scale_m, clipped."""
+        """The numpy-filled columns (both paths): ``target_near`` (relative target /
+        target_near_scale_m) and ``node_rates`` (/ rate_scale), clipped."""
         if "target_near" in self.slices:
             rel = np.asarray(x.target_m, dtype=np.float64) - np.asarray(x.pos_m, dtype=np.float64)
             out[:, self.slices["target_near"]] = np.clip(rel * (1.0 / self.target_near_scale), -self.clip, self.clip)
+        if "node_rates" in self.slices:
+            if getattr(self, "_bandwidth_hz", None) is None:
+                raise ValueError("env.observation.node_rates needs the node bandwidths: call set_rate_model first")
+            rate = np.nan_to_num(self.node_rates_mbps(x), nan=0.0, posinf=0.0)
+            out[:, self.slices["node_rates"]] = np.clip(rate * (1.0 / self.rate_scale), -self.clip, self.clip)
         return out
 
     def _build_compiled(self, x: ObservationInputs) -> np.ndarray:
@@ -244,5 +275,6 @@ class ObservationBuilder:
             "weights": ["alpha_1", "alpha_2", "alpha_3"],
             "haps_directive": ["dir_idle", "dir_offload", "dir_recall"],
             "target_near": ["tx_near", "ty_near", "tz_near"],
+            "node_rates": [f"rate_{c}" for c in range(n)],
         }
         return [nm for g in self.slices for nm in names[g]]
