@@ -82,9 +82,10 @@ def test_observation_features_hand_computed(cfg, use_numba):
 
     oc = OmegaConf.merge(cfg.env.observation, {"use_numba": use_numba})  # K 4, range 50 m, v 20, rate 50, ...
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3)
+    b.set_rate_model(20e6, haps_index=2, haps_capacity_bps=100e6)
     x = _inputs()
     o = b.build(x)
-    assert o.dtype == np.float32 and o.shape == (4, 6 + 4 + 7 * 4 + 4 + 6 + 3 + 3 + 3 + 3) == (4, b.obs_dim)
+    assert o.dtype == np.float32 and o.shape == (4, 6 + 4 + 7 * 4 + 4 + 6 + 3 + 3 + 3 + 3 + 3) == (4, b.obs_dim)
     names = b.feature_names()
     col = {nm: i for i, nm in enumerate(names)}
     # own state of UAV 0: 2 * 100 / 1000 - 1 = -0.8; 2 * 30 / 300 - 1 = -0.8; vx = 1 / 20
@@ -113,6 +114,26 @@ def test_observation_features_hand_computed(cfg, use_numba):
     assert o[1, col["dir_offload"]] == 1.0 and o[2, col["dir_recall"]] == 1.0 and o[0, col["dir_idle"]] == 1.0
     # target_near: relative target / 20 m, clipped at 5 (UAV 0: 500 m east -> 5; UAV 2: 60 m down -> -3)
     assert o[0, col["tx_near"]] == 5.0 and o[2, col["tz_near"]] == pytest.approx(-3.0) and o[3, col["tx_near"]] == 0.0
+    # node_rates of UAV 0 (serving node 0; loads 1, 1, 2; SINR 10, 0, -5 dB; 20 MHz; HAPS = node 2):
+    # node 0 already counts it: 20 log2(11) = 69.2 Mbps; node 1 with it: 2 users, 20 / 2 log2(2) = 10 Mbps;
+    # HAPS with it: 3 users, 20 / 3 log2(1 + 10^-0.5) = 2.64 Mbps (below 100 / 3); all / 50 Mbps
+    assert o[0, col["rate_0"]] == pytest.approx(20 * math.log2(11) / 50, rel=1e-5)
+    assert o[0, col["rate_1"]] == pytest.approx(10 / 50, rel=1e-5)
+    assert o[0, col["rate_2"]] == pytest.approx(20 / 3 * math.log2(1 + 10**-0.5) / 50, rel=1e-5)
+    # UAV 1 serves on node 1: node 0 is then shared by 2 -> 20 / 2 log2(11) = 34.6 Mbps
+    assert o[1, col["rate_0"]] == pytest.approx(10 * math.log2(11) / 50, rel=1e-5)
+
+
+def test_node_rates_cap_the_haps_and_need_the_rate_model(cfg):
+    b = ObservationBuilder(cfg.env.observation, [1000.0, 1000.0, 300.0], 3)
+    x = _inputs()
+    with pytest.raises(ValueError, match="node_rates"):
+        b.build(x)
+    x.sinr_db = np.array([[10.0, 0.0, 40.0]] * 4)  # 20 / 3 log2(1 + 1e4) = 88.6 Mbps > 100 / 3 on the HAPS
+    b.set_rate_model(20e6, haps_index=2, haps_capacity_bps=100e6)
+    rate = b.node_rates_mbps(x)
+    assert rate[0, 2] == pytest.approx(100 / 3)
+    assert rate[2, 2] == pytest.approx(100 / 2)  # UAV 2 is on the HAPS already: 2 users with it
 
 
 @pytest.mark.parametrize("use_numba", [True, False])
@@ -122,7 +143,8 @@ def test_observation_groups_switch_and_clip(cfg, use_numba):
     oc = OmegaConf.merge(cfg.env.observation, {"neighbours": False, "node_measurements": False, "clip": 1.0,
                                                "use_numba": use_numba})
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3)
-    assert b.obs_dim == 6 + 4 + 4 + 3 + 3 + 3 + 3
+    b.set_rate_model(20e6, haps_index=2, haps_capacity_bps=100e6)
+    assert b.obs_dim == 6 + 4 + 4 + 3 + 3 + 3 + 3 + 3
     assert "nb0_x" not in b.feature_names()
     x = _inputs()
     x.vel_mps = x.vel_mps * 100.0  # 400 m/s / 20 = 20, clipped to 1
@@ -130,7 +152,7 @@ def test_observation_groups_switch_and_clip(cfg, use_numba):
     assert o.max() <= 1.0 and o.min() >= -1.0
     assert o[3, 3] == 1.0
     off = OmegaConf.merge(oc, {k: False for k in ("own_state", "target", "link", "node_loads", "weights",
-                                                   "haps_directive", "target_near")})
+                                                   "haps_directive", "target_near", "node_rates")})
     with pytest.raises(ValueError, match="every feature group"):
         ObservationBuilder(off, [1000.0, 1000.0, 300.0], 3)
 
@@ -141,6 +163,7 @@ def test_compiled_observation_equals_numpy(cfg, m, k, attitude):
 
     oc = OmegaConf.merge(cfg.env.observation, {"num_neighbours": k, "attitude": attitude})
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 5)
+    b.set_rate_model(20e6, haps_index=4, haps_capacity_bps=100e6)
     rng = np.random.default_rng(m)
     q = rng.normal(size=(m, 4))
     x = ObservationInputs(
