@@ -23,3 +23,4 @@ shield:                      # separation shield after the policy (docs/modeling
   margin_factor: 2.0         # replace a primitive whose predicted closest approach is < 2 d_safe (as method=scripted)
   horizon_s: 2.0             # constant-velocity look-ahead [s]
   bounds_margin_m: 2.0       # keep 2 m inside the airspace after the look-ahead
+  shielded_target: true      # bootstrap only from actions the shield allows in s' (false: plain argmax)

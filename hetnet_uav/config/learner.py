@@ -16,6 +16,7 @@ class ShieldConfig:
     margin_factor: float = bounded(2.0, gt=0.0, le=20.0)  # closest approach kept to every neighbour [d_safe]
     horizon_s: float = bounded(2.0, gt=0.0, le=10.0)  # look-ahead of the closest-approach prediction [s]
     bounds_margin_m: float = bounded(2.0, ge=0.0)  # distance kept from the airspace faces after horizon_s [m]
+    shielded_target: bool = True  # the bootstrap's argmax only over actions the shield allows in s'
 
 
 @dataclass

@@ -339,7 +339,7 @@ class EnvelopeMORL(ShieldMixin, TargetSyncMixin, DQN):
             q_eval = self.q_net_target(obs_rep, w_rep).view(b, n_w, -1, self.reward_dim)
             q_sel = self.q_net(obs_rep, w_rep).view(b, n_w, -1, self.reward_dim) if self.double_q else q_eval
             allowed = None
-            if self.shield is not None:  # bootstrap only from actions the shield lets the UAV fly in s'
+            if self.shield is not None and self.shielded_target:  # bootstrap only from actions the shield lets the UAV fly in s'
                 allowed = th.as_tensor(self.shield.allowed_actions(obs.cpu().numpy()), device=obs.device)
             return envelope_target(replay_data.reward_vectors, replay_data.dones, self.gamma, weights, q_sel, q_eval,
                                    allowed)

@@ -137,6 +137,7 @@ def configure_acting(model, cfg, env=None) -> None:
         builder = ObservationBuilder(cfg.env.observation, list(cfg.scenario.airspace_size_m),
                                      int(cfg.scenario.num_tbs) + 1)
     model.shield = make_shield(cfg, builder)
+    model.shielded_target = bool(cfg.learner.get("shield", {}).get("shielded_target", True))
     if not isinstance(model, DoubleDQN):
         return
     model.tele_hysteresis = float(cfg.learner.get("tele_hysteresis", 0.0))

@@ -164,6 +164,8 @@ class ShieldMixin:
     replay buffer stores the shielded action, i.e. the action the UAV flew."""
 
     shield: SeparationShield | None = None
+    #: bootstrap only from actions the shield allows in s' (``learner.shield.shielded_target``)
+    shielded_target: bool = True
 
     def apply_shield(self, observation, action):
         """``action`` with unsafe primitives replaced (unchanged without a shield)."""
@@ -179,7 +181,7 @@ class ShieldMixin:
         """``next_q_select (B, A)`` with actions the shield would replace in s' set to -inf, so
         the bootstrap's argmax picks only actions the UAV can fly there (Alshiekh et al.'s
         shielded update); unchanged without a shield."""
-        if self.shield is None:
+        if self.shield is None or not self.shielded_target:
             return next_q_select
         allowed = th.as_tensor(self.shield.allowed_actions(next_observations.detach().cpu().numpy()),
                                device=next_q_select.device)
