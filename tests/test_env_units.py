@@ -80,7 +80,7 @@ def _inputs(n_nodes=3):
 def test_observation_features_hand_computed(cfg, use_numba):
     from omegaconf import OmegaConf
 
-    oc = OmegaConf.merge(cfg.env.observation, {"use_numba": use_numba})  # K 4, range 50 m, v 20, rate 50, ...
+    oc = OmegaConf.merge(cfg.env.observation, {"use_numba": use_numba, "node_rates": True})  # K 4, range 50 m, ...
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3)
     b.set_rate_model(20e6, haps_index=2, haps_capacity_bps=100e6)
     x = _inputs()
@@ -125,7 +125,9 @@ def test_observation_features_hand_computed(cfg, use_numba):
 
 
 def test_node_rates_cap_the_haps_and_need_the_rate_model(cfg):
-    b = ObservationBuilder(cfg.env.observation, [1000.0, 1000.0, 300.0], 3)
+    from omegaconf import OmegaConf
+
+    b = ObservationBuilder(OmegaConf.merge(cfg.env.observation, {"node_rates": True}), [1000.0, 1000.0, 300.0], 3)
     x = _inputs()
     with pytest.raises(ValueError, match="node_rates"):
         b.build(x)
@@ -141,7 +143,7 @@ def test_observation_groups_switch_and_clip(cfg, use_numba):
     from omegaconf import OmegaConf
 
     oc = OmegaConf.merge(cfg.env.observation, {"neighbours": False, "node_measurements": False, "clip": 1.0,
-                                               "use_numba": use_numba})
+                                               "use_numba": use_numba, "node_rates": True})
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3)
     b.set_rate_model(20e6, haps_index=2, haps_capacity_bps=100e6)
     assert b.obs_dim == 6 + 4 + 4 + 3 + 3 + 3 + 3 + 3
@@ -161,7 +163,7 @@ def test_observation_groups_switch_and_clip(cfg, use_numba):
 def test_compiled_observation_equals_numpy(cfg, m, k, attitude):
     from omegaconf import OmegaConf
 
-    oc = OmegaConf.merge(cfg.env.observation, {"num_neighbours": k, "attitude": attitude})
+    oc = OmegaConf.merge(cfg.env.observation, {"num_neighbours": k, "attitude": attitude, "node_rates": True})
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 5)
     b.set_rate_model(20e6, haps_index=4, haps_capacity_bps=100e6)
     rng = np.random.default_rng(m)
