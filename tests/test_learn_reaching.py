@@ -1,10 +1,12 @@
 """The learned DDQN policy does the task: it reaches its target far more often than random.
 
 A small corridor scenario that fits CI: M = 5 UAVs, B = 2 TBSs (15 actions), 40-80 m missions
-along a 20 m x 20 m corridor, T_max = 20 s, 60 000 UAV transitions, net [64, 64], lr 1e-3,
+along a 20 m x 20 m corridor, T_max = 20 s, 100 000 UAV transitions, net [64, 64], lr 1e-3,
 one gradient step per 5 UAV transitions. Both policies fly the same evaluation seeds
 (2 x 40 s windows). The margin is on the fraction of flights that reach their target
 (10 m radius): greedy >= random + 0.4 (random reaches ~0: it never travels 40 m straight).
+Measured with the default learner (separation shield on): greedy 0.60 / 0.65 on seeds 0 / 1;
+at 60 000 transitions it was 0.35-0.5, too close to the margin.
 
 The same training on the paper-literal reward (env=paper_literal: exp(-d) in metres, WR in
 raw Mbps, no shaping) must *fail* the margin: that is the reward the learners could not learn
@@ -27,9 +29,9 @@ SCENARIO = [
     "scenario.max_altitude_m=130", "scenario.t_max_s=20",
 ]
 BUDGET = [
-    "train=smoke", "train.total_uav_steps=60000", "train.checkpoint_every_uav_steps=1000000",
+    "train=smoke", "train.total_uav_steps=100000", "train.checkpoint_every_uav_steps=1000000",
     "train.eval_seeds=[1000,1001]", "train.eval_duration_s=40", "train.progress=none", "train.tensorboard=false",
-    "learner.learning_rate=1e-3", "learner.learning_starts=1000", "learner.buffer_size=60000",
+    "learner.learning_rate=1e-3", "learner.learning_starts=1000", "learner.buffer_size=100000",
     "learner.batch_size=64", "learner.net_arch=[64,64]", "learner.train_freq=1",
     "learner.uav_transitions_per_gradient_step=5", "learner.target_update_interval=250",
 ]
