@@ -64,6 +64,26 @@ class ObservationInputs:
     rates_rps: np.ndarray | None = None
 
 
+def estimated_rate_mbps(sinr_db, serving, load, bandwidth_hz, haps_index: int, haps_capacity_bps: float) -> np.ndarray:
+    """``(M, N)`` rate each UAV would get on each node at the current loads [Mbps]:
+    ``B_c / n_c' * log2(1 + SINR_mc)`` with ``n_c'`` the node's load counting the UAV (equal
+    bandwidth sharing), and on the HAPS at most ``C_max / n_H'``.
+
+    :param sinr_db: ``(M, N)`` SINR [dB]; :param serving: ``(M,)`` serving node; :param load: ``(N,)``
+        users per node; :param bandwidth_hz: ``(N,)`` or scalar [Hz]; :param haps_capacity_bps: C_max [bit/s].
+    """
+    sinr_db = np.asarray(sinr_db, dtype=np.float64)
+    m, n = sinr_db.shape
+    users = np.broadcast_to(np.asarray(load, dtype=np.float64) + 1.0, (m, n)).copy()
+    users[np.arange(m), np.asarray(serving, dtype=np.int64)] -= 1.0  # its own node already counts it
+    users = np.maximum(users, 1.0)
+    bw = np.broadcast_to(np.asarray(bandwidth_hz, dtype=np.float64).reshape(-1), (n,))
+    with np.errstate(over="ignore"):
+        rate = bw[None, :] / users * np.log2(1.0 + 10.0 ** (sinr_db / 10.0))
+    rate[:, haps_index] = np.minimum(rate[:, haps_index], float(haps_capacity_bps) / users[:, haps_index])
+    return rate * 1e-6
+
+
 def nearest_neighbours(pos_m: np.ndarray, k: int, sensing_range_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The K nearest other UAVs of every UAV, vectorized over the (M, M) distance matrix.
 
@@ -166,17 +186,9 @@ class ObservationBuilder:
         self._haps_cap_bps = float(haps_capacity_bps)
 
     def node_rates_mbps(self, x: ObservationInputs) -> np.ndarray:
-        """``(M, N)`` rate each UAV would get on each node at the current loads [Mbps] (the
-        A3 estimate of ``learn.reference.A3Association``)."""
-        m, n = np.shape(x.sinr_db)
-        users = np.broadcast_to(np.asarray(x.load, dtype=np.float64) + 1.0, (m, n)).copy()
-        users[np.arange(m), np.asarray(x.serving, dtype=np.int64)] -= 1.0  # its own node already counts it
-        users = np.maximum(users, 1.0)
-        with np.errstate(over="ignore"):
-            rate = self._bandwidth_hz[None, :] / users * np.log2(1.0 + 10.0 ** (np.asarray(x.sinr_db) / 10.0))
-        h = self._haps_index
-        rate[:, h] = np.minimum(rate[:, h], self._haps_cap_bps / users[:, h])
-        return rate * 1e-6
+        """``(M, N)`` rate each UAV would get on each node at the current loads [Mbps]."""
+        return estimated_rate_mbps(x.sinr_db, x.serving, x.load, self._bandwidth_hz, self._haps_index,
+                                   self._haps_cap_bps)
 
     def _fill_target_near(self, x: ObservationInputs, out: np.ndarray) -> np.ndarray:
         """The numpy-filled columns (both paths): ``target_near`` (relative target /

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hetnet_uav.env.observation import estimated_rate_mbps
+
 from .evaluate import unwrap_core
 
 REFERENCE_METHODS = ("random", "hover_best_node", "scripted")
@@ -64,16 +66,8 @@ class A3Association:
     def estimated_rate_mbps(self) -> np.ndarray:
         """``(M, N)`` rate each UAV would get on each node at the current loads [Mbps]."""
         link = self.core._link
-        serving = np.asarray(link.serving, dtype=np.int64)
-        load = np.asarray(link.load, dtype=np.float64)
-        m, n = np.asarray(link.sinr_db).shape
-        users = np.broadcast_to(load + 1.0, (m, n)).copy()
-        users[np.arange(m), serving] -= 1.0  # its own node already counts it
-        users = np.maximum(users, 1.0)
-        sinr = 10.0 ** (np.asarray(link.sinr_db, dtype=np.float64) / 10.0)
-        rate = self.bandwidth_hz[None, :] / users * np.log2(1.0 + sinr)
-        rate[:, self.haps] = np.minimum(rate[:, self.haps], self.haps_cap_bps / users[:, self.haps])
-        return rate * 1e-6
+        return estimated_rate_mbps(link.sinr_db, link.serving, link.load, self.bandwidth_hz, self.haps,
+                                   self.haps_cap_bps)
 
     def __call__(self) -> np.ndarray:
         """``(M,)`` requested node per UAV (its serving node unless A3 + TTT fired)."""
