@@ -15,6 +15,7 @@ target_near_m: 50.0
 target_far_m: 200.0
 haps_near_quota_fraction: 0.8
 write_transcript: true       # llm_transcript.jsonl in the run directory
+transcript_segment_mb: 8.0   # the active transcript rotates into gzip segments (~70 B/call) at this size; 0: never
 wait_margin_s: 5.0           # on_late=wait: wall time beyond the backend's timeout budget before giving up [s]
 # Circuit breaker of the network (openai) tiers and the run's failure tolerance.
 breaker_failures: 5          # consecutive failed calls that make a tier degraded (fallback, no calls)

@@ -36,19 +36,16 @@ def fmt_duration(seconds: float) -> str:
 
 def llm_counts(run_dir: Path) -> dict[str, tuple[int, int]]:
     """``{tier: (calls, failures)}`` from ``llm_transcript.jsonl`` (empty without an LLM tier)."""
+    from hetnet_uav.cognition.transcript import read_transcript, segments
+
     path = run_dir / "llm_transcript.jsonl"
     out: dict[str, list[int]] = {}
-    if not path.is_file():
+    if not path.is_file() and not segments(path):
         return {}
-    with path.open() as fh:
-        for line in fh:
-            try:
-                rec = json.loads(line)
-            except ValueError:
-                continue
-            c = out.setdefault(str(rec.get("tier", "?")), [0, 0])
-            c[0] += 1
-            c[1] += int(bool(rec.get("failure")))
+    for rec in read_transcript(path):  # rotated gzip segments too
+        c = out.setdefault(str(rec.get("tier", "?")), [0, 0])
+        c[0] += 1
+        c[1] += int(bool(rec.get("failure")))
     return {k: (v[0], v[1]) for k, v in out.items()}
 
 

@@ -10,17 +10,38 @@ error), ``error``, ``parsed`` (weights or directive names, null on failure), ``o
 (``ok`` | ``clipped`` | a parse-failure reason | ``error`` | ``late_dropped`` | ``discarded``
 | ``unresolved``), ``failure`` (bool), ``wall_latency_s``, ``sim_latency_s``, ``backend``,
 ``model``, ``attempts``, and for the HAPS ``haps_reward`` at the request.
+
+Size (issue 14): a record is ~1.2 kB of JSON (M = 1000, rule tiers; the prompt ~0.7 kB of it),
+and a run makes one per call, so an M = 1000 run writes tens of MB. The file is therefore
+*rotated*: once the active ``llm_transcript.jsonl`` passes ``segment_bytes`` at a flush, it
+becomes segment ``llm_transcript.<k>.jsonl`` (k = 00000, 00001, …), gzip-compressed to
+``llm_transcript.<k>.jsonl.gz``, and a new active file starts. gzip's 32 kB window spans
+~25 records, so the repeated ``[Role]``/``[Task]`` lines and keys compress away (~70 B per
+call in the segments, measured); the active file stays below ``segment_bytes`` plus one
+step's records. Every record is kept, in order: :func:`read_transcript` reads the segments,
+then the active file. A transcript written before rotation (one plain file) reads the same.
+
+Rotation never loses or duplicates a record if killed: the active file is first *renamed*
+to the plain segment (atomic), then compressed to a temporary file that is renamed to the
+``.gz`` name, and only then the plain segment is removed; a reader prefers the ``.gz`` of an
+index and ignores a plain segment beside it.
 """
 
 from __future__ import annotations
 
+import gzip
 import hashlib
 import json
 import math
+import os
+import re
 from pathlib import Path
 from typing import Iterator, Optional
 
 TRANSCRIPT_NAME = "llm_transcript.jsonl"
+#: default rotation size of the active file [bytes] (``cognition.transcript_segment_mb``)
+SEGMENT_BYTES = 8 << 20
+GZIP_LEVEL = 6  # level 9 saves ~2 % more at 2/3 of the speed (measured on a transcript)
 
 
 def prompt_hash(prompt: str) -> str:
@@ -34,35 +55,118 @@ def _clean(x):
     return x
 
 
-class TranscriptWriter:
-    """Appends records to a JSONL file, flushing after each. ``path=None`` keeps them in
-    memory only (``records``)."""
+def segment_path(path: Path, index: int, compressed: bool = True) -> Path:
+    """``llm_transcript.jsonl`` -> ``llm_transcript.00003.jsonl.gz`` (or the plain ``.jsonl``)."""
+    stem, suffix = (path.name[: -len(".jsonl")], ".jsonl") if path.name.endswith(".jsonl") else (path.name, "")
+    return path.with_name(f"{stem}.{index:05d}{suffix}" + (".gz" if compressed else ""))
 
-    def __init__(self, path: Optional[str | Path], keep_in_memory: bool = False, fast: bool = False):
+
+def segment_files(path: str | Path) -> list[tuple[int, Path]]:
+    """Every segment file of the transcript ``path`` (plain and ``.gz``) with its index."""
+    path = Path(path)
+    stem = path.name[: -len(".jsonl")] if path.name.endswith(".jsonl") else path.name
+    suffix = ".jsonl" if path.name.endswith(".jsonl") else ""
+    pattern = re.compile(re.escape(stem) + r"\.(\d{5,})" + re.escape(suffix) + r"(\.gz)?$")
+    if not path.parent.is_dir():
+        return []
+    return sorted((int(m.group(1)), p) for p in path.parent.iterdir() if (m := pattern.match(p.name)))
+
+
+def _segments_by_index(path: Path) -> dict[int, Path]:
+    found: dict[int, Path] = {}
+    for k, p in segment_files(path):
+        if p.name.endswith(".gz") or k not in found:
+            found[k] = p
+    return dict(sorted(found.items()))
+
+
+def segments(path: str | Path) -> list[Path]:
+    """The rotated segments of the transcript ``path``, oldest first: for each index its ``.gz``,
+    or the plain segment when a rotation was killed before its compression finished."""
+    return list(_segments_by_index(Path(path)).values())
+
+
+def _compress_segment(plain: Path) -> Path:
+    """``x.jsonl`` -> ``x.jsonl.gz`` via a temporary file and a rename; the plain file is removed last."""
+    gz = plain.with_name(plain.name + ".gz")
+    tmp = gz.with_name(gz.name + f".tmp-{os.getpid()}")
+    with open(plain, "rb") as src, open(tmp, "wb") as raw:
+        with gzip.GzipFile(filename="", mode="wb", fileobj=raw, compresslevel=GZIP_LEVEL, mtime=0) as out:
+            while chunk := src.read(1 << 20):
+                out.write(chunk)
+        raw.flush()
+        os.fsync(raw.fileno())
+    os.replace(tmp, gz)
+    plain.unlink()
+    return gz
+
+
+class TranscriptWriter:
+    """Appends records to a JSONL file, flushing after each; rotates it into gzip segments
+    (module doc). ``path=None`` keeps them in memory only (``records``).
+
+    :param segment_bytes: rotate the active file once a flush finds it at least this long
+        [bytes]; 0 or None never rotates (one plain file, as before rotation existed).
+    """
+
+    def __init__(self, path: Optional[str | Path], keep_in_memory: bool = False, fast: bool = False,
+                 segment_bytes: Optional[int] = SEGMENT_BYTES):
         """``fast=True``: the caller guarantees no NaN/inf floats (skips the clean-up pass)."""
         self.fast = bool(fast)
         self.path = Path(path) if path is not None else None
         self.keep = keep_in_memory or path is None
+        self.segment_bytes = int(segment_bytes or 0)
         self.records: list[dict] = []
         self.count = 0
         self._fh = None
+        self._bytes = 0  # length of the active file [bytes]
+        self._segments = 0  # rotated segments before the active file
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(self.path, "a", encoding="utf-8")
+            self._fh = open(self.path, "ab")
+            self._bytes = self._fh.tell()
+            done = _segments_by_index(self.path)
+            for plain in (q for q in done.values() if not q.name.endswith(".gz")):
+                _compress_segment(plain)  # a rotation killed before its compression finished
+            self._segments = max(done) + 1 if done else 0
 
     def write(self, record: dict, flush: bool = True) -> None:
         rec = record if self.fast else {k: _clean(v) for k, v in record.items()}
         if self._fh is not None:
-            self._fh.write(json.dumps(rec, ensure_ascii=False) + "\n")
+            line = (json.dumps(rec, ensure_ascii=False) + "\n").encode("utf-8")
+            self._fh.write(line)
+            self._bytes += len(line)
             if flush:
-                self._fh.flush()
+                self.flush()
         if self.keep:
             self.records.append(rec)
         self.count += 1
 
     def flush(self) -> None:
-        if self._fh is not None:
-            self._fh.flush()
+        """Flush, and rotate the active file when it has reached ``segment_bytes`` (whole records only)."""
+        if self._fh is None:
+            return
+        self._fh.flush()
+        if self.segment_bytes and self._bytes >= self.segment_bytes:
+            self.rotate()
+
+    def rotate(self) -> Optional[Path]:
+        """Close the active file as the next segment, compress it, and start an empty active file."""
+        if self._fh is None or self._bytes == 0:
+            return None
+        self._fh.close()
+        plain = segment_path(self.path, self._segments, compressed=False)
+        os.replace(self.path, plain)  # from here on every record is in a segment
+        self._fh = open(self.path, "ab")
+        self._bytes = 0
+        self._segments += 1
+        return _compress_segment(plain)
+
+    def position(self) -> dict:
+        """Where the transcript stands (what a checkpoint records): ``segments`` rotated so far
+        and the active file's ``bytes``."""
+        self.flush()
+        return {"bytes": int(self._bytes), "segments": int(self._segments)}
 
     def close(self) -> None:
         if self._fh is not None:
@@ -70,14 +174,58 @@ class TranscriptWriter:
             self._fh = None
 
 
+def rollback_transcript(path: str | Path, position: Optional[dict]) -> None:
+    """Cut the transcript back to a checkpoint's :meth:`TranscriptWriter.position` (resume).
+
+    Records written after it are dropped. When the active file of that moment has since been
+    rotated, segment ``segments`` holds it (plus later records): its first ``bytes`` become
+    the active file again and the later segments go. Re-running it gives the same result
+    (a resume killed half-way repeats it). A position without ``segments`` (older
+    checkpoints) means 0.
+    """
+    path = Path(path)
+    if not position or position.get("bytes") is None:
+        return
+    keep_bytes, keep_segments = int(position["bytes"]), int(position.get("segments", 0) or 0)
+    later = [p for k, p in _segments_by_index(path).items() if k >= keep_segments]
+    if later:
+        first = later[0]
+        opener = gzip.open if first.name.endswith(".gz") else open
+        with opener(first, "rb") as fh:
+            head = fh.read(keep_bytes)
+        tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
+        tmp.write_bytes(head)
+        os.replace(tmp, path)
+        for k, p in segment_files(path):  # plain leftovers beside a .gz too
+            if k >= keep_segments:
+                p.unlink()
+    elif path.is_file() and path.stat().st_size > keep_bytes:
+        os.truncate(path, keep_bytes)
+
+
 def read_transcript(path: str | Path) -> Iterator[dict]:
-    """Records of a transcript file; a truncated last line (killed run) is skipped."""
-    with open(path, encoding="utf-8") as fh:
-        for line in fh:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                yield json.loads(line)
-            except json.JSONDecodeError:
-                continue
+    """Records of a transcript, oldest first: its rotated segments, then the active file
+    ``path``. A path ending in ``.gz`` reads that one segment. A truncated last line (killed
+    run) is skipped."""
+    path = Path(path)
+    if path.name.endswith(".gz"):
+        files = [path]
+    else:
+        files = segments(path) + ([path] if path.is_file() else [])
+    for f in files:
+        opener = gzip.open if f.name.endswith(".gz") else open
+        with opener(f, "rt", encoding="utf-8") as fh:
+            for line in fh:
+                line = line.strip()
+                if not line:
+                    continue
+                try:
+                    yield json.loads(line)
+                except json.JSONDecodeError:
+                    continue
+
+
+def transcript_bytes(path: str | Path) -> int:
+    """Bytes on disk of a transcript: its segments and the active file."""
+    path = Path(path)
+    return sum(p.stat().st_size for p in segments(path) + ([path] if path.is_file() else []))

@@ -38,7 +38,7 @@ from .edge_agent import EdgeAgents
 from .haps_controller import HapsController
 from .prompts import DIRECTIVES
 from .scheduler import BackgroundLoop, CallScheduler, CircuitBreaker, Resolution, interval_steps
-from .transcript import TRANSCRIPT_NAME, TranscriptWriter, prompt_hash
+from .transcript import SEGMENT_BYTES, TRANSCRIPT_NAME, TranscriptWriter, prompt_hash
 
 FAILURE_OUTCOMES = ("error", "late_dropped", "timeout")
 log = logging.getLogger("hetnet_uav.cognition")
@@ -79,7 +79,8 @@ class CognitiveSwarmEnv:
         path = None
         if run_dir is not None and bool(c.get("write_transcript", True)):
             path = Path(run_dir) / TRANSCRIPT_NAME
-        self.transcript = TranscriptWriter(path, fast=True)
+        segment_mb = float(c.get("transcript_segment_mb", SEGMENT_BYTES / 2**20) or 0.0)
+        self.transcript = TranscriptWriter(path, fast=True, segment_bytes=int(segment_mb * 2**20))
         m = self.num_uavs
         # per-flight LLM counters (emitted with the finished UAV-episode)
         self.flight_calls = np.zeros(m, dtype=np.int64)

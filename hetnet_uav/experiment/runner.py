@@ -85,6 +85,7 @@ RESUME_ALLOWED = (
     "train.total_uav_steps", "train.profile", "train.progress", "train.log_every_s", "train.tensorboard",
     "train.torch_threads", "train.device", "train.eval_seeds", "train.eval_duration_s", "train.eval_trajectory",
     "train.checkpoint_every_uav_steps", "train.save_replay_buffer", "cognition.write_transcript",
+    "cognition.transcript_segment_mb",
     "cognition.wait_margin_s", "cognition.breaker_failures", "cognition.breaker_wait_budget_s",
     "cognition.breaker_retry_ticks", "cognition.breaker_max_retry_ticks", "cognition.max_failure_fraction",
     "resume", "run_dir", "overwrite",
@@ -153,6 +154,10 @@ def prepare_run_dir(path: Path, overwrite: bool) -> None:
         what = "a finished run" if (path / "eval.csv").is_file() else "a run"
         raise RunDirTaken(f"{path} already holds {what}; continue it with: uav-hier train resume=true "
                           f"run_dir={path}, or replace it with overwrite=true")
+    from hetnet_uav.cognition.transcript import segment_files
+
+    for _, p in segment_files(path / "llm_transcript.jsonl"):  # the transcript's rotated segments
+        p.unlink()
     for name in RUN_OUTPUTS:
         p = path / name
         if p.is_dir():
@@ -259,9 +264,9 @@ def _train(cfg, path: Path, t0: float) -> dict:
 
     transcript = path / "llm_transcript.jsonl"
     if resume:  # records of the rolled-back stretch (after the checkpoint) are dropped: one history
-        kept = state.outputs.get("llm_transcript.jsonl", {}).get("bytes")
-        if kept is not None and transcript.is_file() and transcript.stat().st_size > int(kept):
-            os.truncate(transcript, int(kept))
+        from hetnet_uav.cognition.transcript import rollback_transcript
+
+        rollback_transcript(transcript, state.outputs.get("llm_transcript.jsonl"))
     env = build_env(cfg, path)
     vec = build_vec_env(env)
     has_memory = bool(getattr(env, "edge_on", False)) and hasattr(env, "save_memory")
@@ -323,8 +328,7 @@ def _train(cfg, path: Path, t0: float) -> dict:
             outputs[name] = {"bytes": size, "sha256": sha256_file(table.path, limit=size)}
         tw = getattr(env, "transcript", None)
         if tw is not None and getattr(tw, "path", None) is not None:
-            tw.flush()
-            outputs["llm_transcript.jsonl"] = {"bytes": tw.path.stat().st_size if tw.path.is_file() else 0}
+            outputs["llm_transcript.jsonl"] = tw.position()  # active file's bytes and rotated segments
         state.outputs = outputs
         state.llm = llm_now()
         now = time.perf_counter()
