@@ -175,7 +175,7 @@ class DoubleDQN(TargetSyncMixin, DQN):
             target_q_values = self.compute_target(replay_data)
             current_q_values = th.gather(self.q_net(replay_data.observations), dim=1, index=replay_data.actions.long())
             loss = F.smooth_l1_loss(current_q_values, target_q_values)
-            losses.append(loss.item())
+            losses.append(loss.detach())  # no device->host sync per gradient step (CUDA)
             self.policy.optimizer.zero_grad()
             loss.backward()
             th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
@@ -183,4 +183,4 @@ class DoubleDQN(TargetSyncMixin, DQN):
             self._sync_target(self._n_updates + i + 1)
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/loss", float(np.mean(losses)))
+        self.logger.record("train/loss", float(th.stack(losses).mean()))  # one sync per call

@@ -11,6 +11,7 @@ import torch as th
 from stable_baselines3.common.logger import configure
 
 from .ddqn import DoubleDQN
+from .device_buffer import replay_buffer_kwargs  # scale-io: replay on the torch device (CUDA)
 from .envelope import EnvelopeMORL
 
 LEARNERS = {"ddqn": DoubleDQN, "envelope": EnvelopeMORL}
@@ -118,6 +119,7 @@ def make_learner(cfg, vec_env, run_dir: str | os.PathLike | None = None):
             raise ValueError(f"learner.n_steps={n_steps}: n-step returns are implemented for ddqn only; "
                              "use learner.n_steps=1 with envelope")
         kwargs["n_steps"] = n_steps  # SB3's n-step replay: discounted sums of n rewards, gamma^n bootstrap
+    kwargs.update(replay_buffer_kwargs(cfg, kwargs))  # scale-io: {} unless train.device is CUDA (ddqn)
     model = LEARNERS[name]("MlpPolicy", vec_env, **kwargs)
     configure_acting(model, cfg, vec_env)
     attach_logger(model, cfg, run_dir)
