@@ -323,6 +323,8 @@ def _cmd_figures(argv: List[str]) -> int:
     parser.add_argument("dirs", nargs="+", help="run or multirun directories")
     parser.add_argument("--out", default=None, help="output directory (default: <first dir>/figures)")
     parser.add_argument("--smoothing", type=int, default=None, help="moving-average window for training curves [UAV-episodes]")
+    parser.add_argument("--m-scale", choices=("auto", "linear", "log"), default="auto",
+                        help="Fig. 3d's M axis: auto = log when M spans more than a decade (fig3d_large)")
     # run_dir=DIR, as every other command takes a run, is accepted too.
     argv = [a.split("=", 1)[1] if a.startswith(("run_dir=", "dir=")) else a for a in argv]
     args = parser.parse_args(argv)
@@ -332,6 +334,7 @@ def _cmd_figures(argv: List[str]) -> int:
         _err(f"uav-hier figures: not built yet (needs {exc.name})")
         return EXIT_NOT_BUILT
     kwargs = {"smoothing_window": args.smoothing} if args.smoothing else {}
+    kwargs["m_scale"] = args.m_scale
     from hetnet_uav.experiment.progress import Heartbeat
 
     t0 = time.perf_counter()
@@ -378,6 +381,7 @@ def _cmd_bench(argv: List[str]) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=None, help="learn: training seeds")
     parser.add_argument("--out", default=None, help="learn: keep the run directories here (default: a temporary one)")
     parser.add_argument("--scenarios", nargs="+", default=None, help="references: scenario options (default, sparse)")
+    parser.add_argument("--device", default=None, help="train: torch device of the learner (cpu, cuda, cuda:1)")
     args = parser.parse_args(argv)
     try:
         module = importlib.import_module(BENCH_MODULES[args.layer])
@@ -393,7 +397,7 @@ def _cmd_bench(argv: List[str]) -> int:
         kwargs["backends"] = tuple(args.backends)
     if args.quick and "quick" in params:
         kwargs["quick"] = True
-    for name in ("methods", "profile", "seeds", "out", "scenarios"):
+    for name in ("methods", "profile", "seeds", "out", "scenarios", "device"):
         value = getattr(args, name)
         if value is not None and name in params:
             kwargs[name] = tuple(value) if isinstance(value, list) else value
