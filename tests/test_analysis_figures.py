@@ -328,3 +328,50 @@ def test_sweep_axis_keeps_a_negative_mean_in_view():
     assert ax.get_ylim()[0] < -1.6
     agg["mean"] = agg["mean"].abs()
     assert plot_sweep(agg, "num_tbs", "B", "WR", "t", y_from_zero=True).axes[0].get_ylim()[0] == 0.0
+
+
+# --------------------------------------------------------------------------- M axis beyond the paper
+def _m_sweep(root, ms):
+    """ddqn and scripted, 2 seeds, at B = 4 and each M in ``ms``; HO probability 0.001 * M."""
+    for method in ("ddqn", "scripted"):
+        for seed in (0, 1):
+            for m in ms:
+                kw = dict(method=method, seed=seed, num_uavs=m, num_tbs=4)
+                ev = episode_table({"ho_prob": np.full(4, 0.001 * m + 0.01 * seed)}, phase="eval", **kw)
+                ep = episode_table({"transport_reward": np.arange(10.0)}, phase="train", **kw)
+                ov = [f"method={method}", f"seed={seed}", f"scenario.num_uavs={m}"]
+                write_run(root / job_dirname(ov), episodes=ep, eval=ev, overrides=ov, **kw)
+    return root
+
+
+def test_fig3d_m_axis_is_log_beyond_a_decade_and_linear_for_the_paper(tmp_path):
+    large = draw_figures(load_runs(_m_sweep(tmp_path / "large", [30, 100, 300, 1000])))[0]["fig3d_ho_prob_vs_uavs"]
+    paper = draw_figures(load_runs(_m_sweep(tmp_path / "paper", [5, 10, 15, 20, 25, 30])))[0]["fig3d_ho_prob_vs_uavs"]
+    ax = large.axes[0]
+    assert ax.get_xscale() == "log" and "log scale" in ax.get_xlabel()
+    np.testing.assert_allclose(ax.get_xticks(), [30, 100, 300, 1000])  # one tick per swept M, no minor ones
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["30", "100", "300", "1000"]
+    assert len(ax.xaxis.get_minorticklocs()) == 0
+    line = _line(large, "ddqn")
+    np.testing.assert_allclose(line.get_xdata(), [30, 100, 300, 1000])
+    np.testing.assert_allclose(line.get_ydata(), [0.001 * m + 0.005 for m in (30, 100, 300, 1000)])  # seed mean
+    assert paper.axes[0].get_xscale() == "linear" and "log" not in paper.axes[0].get_xlabel()
+    np.testing.assert_allclose(paper.axes[0].get_xticks(), [5, 10, 15, 20, 25, 30])
+    forced = draw_figures(load_runs(tmp_path / "large"), m_scale="linear")[0]["fig3d_ho_prob_vs_uavs"]
+    assert forced.axes[0].get_xscale() == "linear"
+    forced = draw_figures(load_runs(tmp_path / "paper"), m_scale="log")[0]["fig3d_ho_prob_vs_uavs"]
+    assert forced.axes[0].get_xscale() == "log"
+
+
+def test_sweep_x_scale_rule():
+    from hetnet_uav.analysis.figures import LOG_AXIS_SPAN, sweep_x_scale
+
+    assert sweep_x_scale([30, 100, 300, 1000]) == "log"  # span 33
+    assert sweep_x_scale([5, 10, 15, 20, 25, 30]) == "linear"  # span 6
+    assert sweep_x_scale([10, 10 * LOG_AXIS_SPAN]) == "linear"  # exactly a decade: still linear
+    assert sweep_x_scale([0, 2, 4, 8]) == "linear"  # Fig. 3c's B = 0 ... 8 can never be log
+    assert sweep_x_scale([20]) == "linear" and sweep_x_scale([]) == "linear"
+    with pytest.raises(ValueError, match="positive"):
+        sweep_x_scale([0, 8], "log")
+    with pytest.raises(ValueError, match="x_scale="):
+        sweep_x_scale([1, 2], "logit")

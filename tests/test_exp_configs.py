@@ -75,6 +75,24 @@ def test_fig3d_sweep_methods_by_uavs_by_seed():
         assert cfg.method.name == values["method"] and cfg.seed == int(values["seed"])
 
 
+def test_fig3d_large_sweep_goes_beyond_the_paper():
+    """Issue 14: M = 30 ... 1000 at B = 4, quick profile, every method, three seeds."""
+    jobs = sweep_jobs(["+exp=fig3d_large"])
+    expected = [[f"method={m}", f"scenario.num_uavs={n}", f"seed={s}", "+exp=fig3d_large"]
+                for m, n, s in itertools.product(METHODS, [30, 100, 300, 1000], SEEDS)]
+    assert len(jobs) == len(METHODS) * 4 * 3 == 84  # 36 training jobs + 48 reference evaluations
+    assert _as_sets(jobs) == _as_sets(expected)
+    assert sum(1 for j in jobs if any(o.split("=")[1] in LEARNED for o in j if o.startswith("method="))) == 36
+    for job in (jobs[0], jobs[-1], ["method=hier_llm", "scenario.num_uavs=1000", "seed=2",
+                                    "+exp=fig3d_large"]):
+        values = dict(o.split("=", 1) for o in job)
+        cfg = compose(job)
+        assert cfg.scenario.num_uavs == int(values["scenario.num_uavs"]) and cfg.scenario.num_tbs == 4
+        assert cfg.method.name == values["method"] and cfg.train.profile == "quick"
+        assert cfg.train.total_uav_steps == compose(["train=quick"]).train.total_uav_steps
+    assert compose(["+exp=fig3d_large", "train=smoke"]).train.profile == "smoke"  # the command line still wins
+
+
 def test_command_line_replaces_a_sweep_list():
     jobs = sweep_jobs(["+exp=fig3d", "seed=7,8", "scenario.num_uavs=5"])
     assert _as_sets(jobs) == _as_sets([[f"method={m}", "scenario.num_uavs=5", f"seed={s}", "+exp=fig3d"]
@@ -87,7 +105,7 @@ def test_expected_jobs_is_a_cartesian_product():
     assert ["a=2", "b=z", "c=3"] in jobs
 
 
-@pytest.mark.parametrize("exp", ["fig3a", "fig3b", "fig3c", "fig3d"])
+@pytest.mark.parametrize("exp", ["fig3a", "fig3b", "fig3c", "fig3d", "fig3d_large"])
 def test_sweeps_use_the_joblib_launcher_and_their_own_directory(exp):
     cfg = compose([f"+exp={exp}"], return_hydra_config=True, validate=False)
     assert cfg.hydra.launcher._target_ == "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher"

@@ -158,8 +158,30 @@ def plot_training_curves(curves: pd.DataFrame, ylabel: str, title: str, referenc
     return fig
 
 
+#: ``x_scale="auto"`` draws a log axis when the swept values span more than this factor
+#: (the paper's M = 5 … 30 spans 6: linear; M = 30 … 1000 spans 33: log)
+LOG_AXIS_SPAN = 10.0
+X_SCALES = ("auto", "linear", "log")
+
+
+def sweep_x_scale(values: Sequence[float], x_scale: str = "auto") -> str:
+    """``linear`` or ``log`` for an axis through ``values``: ``auto`` is log when every value
+    is > 0 and max / min > :data:`LOG_AXIS_SPAN` (more than a decade), so that M = 30 does not
+    sit on top of M = 100 beside M = 1000; an axis through 0 (B = 0 TBSs) stays linear."""
+    if x_scale not in X_SCALES:
+        raise ValueError(f"x_scale={x_scale!r}; allowed: {', '.join(X_SCALES)}")
+    vals = [float(v) for v in values]
+    if x_scale == "log" and vals and min(vals) <= 0:
+        raise ValueError(f"x_scale='log' needs positive values, got {min(vals):g}")
+    if x_scale != "auto":
+        return x_scale
+    if vals and min(vals) > 0 and max(vals) / min(vals) > LOG_AXIS_SPAN:
+        return "log"
+    return "linear"
+
+
 def plot_sweep(agg: pd.DataFrame, x: str, xlabel: str, ylabel: str, title: str, y_from_zero: bool = False,
-               notes: Sequence[str] = ()) -> Figure:
+               notes: Sequence[str] = (), x_scale: str = "auto") -> Figure:
     """Mean vs ``x`` per method (``gid`` = method) with CI band (``gid`` = method + ``_ci``);
     reference policies thin, grey and dashed, without bands.
 
@@ -168,6 +190,8 @@ def plot_sweep(agg: pd.DataFrame, x: str, xlabel: str, ylabel: str, title: str, 
             ``method`` and ``x``.
         y_from_zero: a bounded quantity (probability, rate): the y-axis starts at 0.
         notes: lines written under the axes (left-out settings).
+        x_scale: ``auto`` (:func:`sweep_x_scale`), ``linear`` or ``log``; a log axis keeps
+            one plain-number tick per swept value.
     """
     fig, ax = _new_figure()
     learned_n = []
@@ -192,6 +216,14 @@ def plot_sweep(agg: pd.DataFrame, x: str, xlabel: str, ylabel: str, title: str, 
     n_for_note = learned_n or [int(v) for v in agg["n_seeds"]]
     ax.set_title(f"{title}\nevaluation (greedy policy); {interval_note(n_for_note)}", fontsize=9)
     values = sorted(agg[x].unique())
+    if sweep_x_scale(values, x_scale) == "log":
+        from matplotlib.ticker import NullFormatter, NullLocator, ScalarFormatter
+
+        ax.set_xscale("log")
+        ax.xaxis.set_minor_locator(NullLocator())  # only the swept values, as on the linear axis
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.set_xlabel(f"{xlabel} (log scale)")
     if values:
         ax.set_xticks(values)
     if y_from_zero:  # from 0, unless a mean lies below it (WR counts the handover penalty: it can be < 0)
@@ -244,7 +276,7 @@ def _sweep_notes(runs: Sequence[RunRecord], fixed: str, fixed_value: int, x: str
 
 
 def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, reference_uavs: int = 20,
-                 reference_tbs: int = 4, notes: Optional[Dict[str, List[str]]] = None
+                 reference_tbs: int = 4, notes: Optional[Dict[str, List[str]]] = None, m_scale: str = "auto"
                  ) -> Tuple[Dict[str, Figure], Dict[str, str]]:
     """Draw Fig. 3a-d from the complete runs of ``runset``.
 
@@ -257,6 +289,8 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
 
         notes: if given, filled with name -> the lines a figure writes under its axes (the
             settings it leaves out).
+        m_scale: the M axis of Fig. 3d, ``auto`` (log beyond a decade: ``conf/exp/fig3d_large``),
+            ``linear`` or ``log``.
 
     Returns:
         ``(figures, skipped)``: name -> Figure for the figures with data, and name -> reason
@@ -322,14 +356,14 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
         figures["fig3d_ho_prob_vs_uavs"] = plot_sweep(
             agg_d, "num_uavs", "Number of UAVs $M$", "Handover probability [handovers per control step]",
             f"(d) Handover probability vs number of UAVs, B = {b_d} TBSs", y_from_zero=True,
-            notes=notes["fig3d_ho_prob_vs_uavs"])
+            notes=notes["fig3d_ho_prob_vs_uavs"], x_scale=m_scale)
     return figures, skipped
 
 
 # --------------------------------------------------------------------------- entry point
 def make_figures(dirs: Sequence[os.PathLike | str] | os.PathLike | str, out_dir: Optional[os.PathLike | str] = None,
                  smoothing_window: Optional[int] = None, reference_uavs: int = 20, reference_tbs: int = 4,
-                 formats: Sequence[str] = ("png", "pdf"), dpi: int = 150) -> Dict[str, Path]:
+                 formats: Sequence[str] = ("png", "pdf"), dpi: int = 150, m_scale: str = "auto") -> Dict[str, Path]:
     """Regenerate Fig. 3a-d, ``summary.csv`` and ``summary.md`` from run / multirun directories.
 
     Args:
@@ -339,6 +373,7 @@ def make_figures(dirs: Sequence[os.PathLike | str] | os.PathLike | str, out_dir:
             (None: 10 % of the shortest curve).
         reference_uavs, reference_tbs: see :func:`draw_figures`.
         formats: image formats, each written as ``<name>.<format>``.
+        m_scale: the M axis of Fig. 3d (see :func:`draw_figures`).
 
     Returns:
         file name -> path of every file written (``fig3a_transport_reward.png``, …,
@@ -360,7 +395,8 @@ def make_figures(dirs: Sequence[os.PathLike | str] | os.PathLike | str, out_dir:
     out.mkdir(parents=True, exist_ok=True)
     written: Dict[str, Path] = {}
     notes: Dict[str, List[str]] = {}
-    figures, skipped = draw_figures(runset, smoothing_window, reference_uavs, reference_tbs, notes=notes)
+    figures, skipped = draw_figures(runset, smoothing_window, reference_uavs, reference_tbs, notes=notes,
+                                    m_scale=m_scale)
     for name, fig in figures.items():
         for fmt in formats:
             path = out / f"{name}.{fmt}"
