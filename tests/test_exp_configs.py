@@ -143,3 +143,7 @@ def test_ray_launcher_composes():
     assert cfg.hydra.launcher._target_ == "hydra_plugins.hydra_ray_launcher.ray_launcher.RayLauncher"
     assert cfg.hydra.launcher.ray.init.address == "auto"
     assert cfg.hydra.launcher.ray.remote.num_cpus == 1
+    assert cfg.hydra.launcher.ray.remote.num_gpus == 0
+    cfg = compose(["+exp=fig3d_large", "hydra/launcher=ray_cluster", "hydra.launcher.ray.remote.num_gpus=1"],
+                  return_hydra_config=True, validate=False)  # one job per GPU (README)
+    assert cfg.hydra.launcher.ray.remote.num_gpus == 1 and cfg.hydra.launcher.ray.remote.num_cpus == 1

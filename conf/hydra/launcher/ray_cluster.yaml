@@ -13,3 +13,4 @@ ray:
     include_dashboard: false
   remote:                 # keyword arguments of ray.remote() for each job
     num_cpus: 1           # CPUs reserved per job (a job uses train.torch_threads threads)
+    num_gpus: 0           # GPUs per job: 1 with train.device=cuda runs one job per GPU (Ray sets CUDA_VISIBLE_DEVICES)
