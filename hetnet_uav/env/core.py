@@ -64,7 +64,8 @@ class SwarmEnv:
         ec = cfg.env
         self.obs_builder = ObservationBuilder(ec.observation, self.airspace_size_m, self.num_nodes)
         self.obs_dim = self.obs_builder.obs_dim
-        self.obs_builder.set_rate_model(network.bandwidth_hz, self.haps_index, float(cfg.radio.haps.capacity_bps))
+        if "node_rates" in self.obs_builder.slices:  # the only group that needs the node bandwidths
+            self.obs_builder.set_rate_model(network.bandwidth_hz, self.haps_index, float(cfg.radio.haps.capacity_bps))
         self.reward_model = RewardModel(ec.reward)
         self.target_radius_m = float(sc.target_radius_m)
         self.t_max_steps = max(1, int(round(float(sc.t_max_s) / self.dt_s)))
