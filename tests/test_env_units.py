@@ -135,7 +135,7 @@ def test_observation_groups_switch_and_clip(cfg, use_numba):
         ObservationBuilder(off, [1000.0, 1000.0, 300.0], 3)
 
 
-@pytest.mark.parametrize("m,k,attitude", [(1, 4, False), (3, 4, True), (30, 4, False), (40, 6, True)])
+@pytest.mark.parametrize("m,k,attitude", [(1, 4, False), (3, 4, True), (30, 4, False), (40, 6, True), (300, 4, False)])
 def test_compiled_observation_equals_numpy(cfg, m, k, attitude):
     from omegaconf import OmegaConf
 

@@ -22,7 +22,7 @@ class ObstacleConfig:
 class ScenarioConfig:
     """How many UAVs and TBSs, where they fly, and when a flight ends."""
 
-    num_uavs: int = bounded(ge=1, le=1000)  # M, swept
+    num_uavs: int = bounded(ge=1, le=10000)  # M, swept (10,000: the largest swarm measured, docs/modeling/sim.md)
     num_tbs: int = bounded(ge=0, le=64)  # B, swept
     airspace_size_m: List[float] = bounded(gt=0.0, length=3)
     d_safe_m: float = bounded(gt=0.0)  # physical safety separation d_safe

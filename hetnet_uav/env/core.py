@@ -91,6 +91,7 @@ class SwarmEnv:
         self._override_on = False
         self._zone = np.zeros(self.num_uavs, dtype=np.int64)
         self._last_sim = None
+        self._nb_pos = self._nb = None  # neighbour search cache (see _neighbours)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -152,6 +153,16 @@ class SwarmEnv:
         """Positions handed to the radio, clipped into the airspace (a crashed UAV may be outside)."""
         return np.clip(self.swarm.pos_m, 0.0, self.airspace_size_m)
 
+    def _neighbours(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The ``max(K, 1)`` nearest neighbours ``(idx, dist_m, in_range)`` of the current
+        positions, searched once per state: the proximity penalty, the observation and
+        :meth:`snapshot` share them (recomputed when the positions changed)."""
+        pos = np.asarray(self.swarm.pos_m, dtype=np.float64)
+        if self._nb_pos is None or not np.array_equal(pos, self._nb_pos):
+            self._nb = nearest_neighbours_compiled(pos, max(1, self.obs_builder.k), self.obs_builder.range_m)
+            self._nb_pos = pos.copy()
+        return self._nb
+
     def _observe(self, radio_pos=None) -> np.ndarray:
         sw, ln = self.swarm, self._link
         pos = np.asarray(sw.pos_m)
@@ -163,7 +174,7 @@ class SwarmEnv:
             directive=self.haps.directives[self._zone], quat_xyzw=np.asarray(sw.quat_xyzw),
             rates_rps=np.asarray(sw.rates_rps),
         )
-        return self.obs_builder.build(x)
+        return self.obs_builder.build(x, self._neighbours() if "neighbours" in self.obs_builder.slices else None)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Advance every UAV one control step ``dt_s``.
@@ -196,9 +207,7 @@ class SwarmEnv:
         wr = np.asarray(link.wr_mbps, dtype=np.float64)
         prox = None
         if self.reward_model.proximity_penalty and self.num_uavs > 1:
-            reach = self.reward_model.proximity_range_factor * self._d_safe_m
-            _, nb_dist, _ = nearest_neighbours_compiled(np.asarray(self.swarm.pos_m, dtype=np.float64), 1, reach)
-            prox = self.reward_model.proximity(nb_dist[:, 0], self._d_safe_m)
+            prox = self.reward_model.proximity(self._neighbours()[1][:, 0], self._d_safe_m)
         r_vec = self.reward_model.vector(r_tran, wr, crash, prox)
         scalar = scalarize(r_vec, alpha)
         handover = np.asarray(link.handover, dtype=bool)
@@ -280,9 +289,10 @@ class SwarmEnv:
         sw, ln = self.swarm, self._link
         pos = np.asarray(sw.pos_m, dtype=np.float64)
         tgt = np.asarray(sw.target_m, dtype=np.float64)
-        k = max(1, self.obs_builder.k)
-        knn = nearest_neighbours_compiled if self.obs_builder.use_numba else nearest_neighbours
-        nb_idx, nb_dist, nb_mask = knn(pos, k, self.obs_builder.range_m)  # same numbers, ~8x faster compiled
+        if self.obs_builder.use_numba:
+            nb_idx, nb_dist, nb_mask = (a.copy() for a in self._neighbours())  # the observation's search
+        else:
+            nb_idx, nb_dist, nb_mask = nearest_neighbours(pos, max(1, self.obs_builder.k), self.obs_builder.range_m)
         zone = self._zone if self._zone is not None else self.zone_of_uav()  # set by the last _observe
         return {
             "sim_time_s": self.sim_time_s, "step_count": self.step_count,

@@ -1,8 +1,11 @@
-"""Compiled (numba) observation builder: one pass over the UAVs, same numbers as the numpy path.
+"""Compiled (numba) observation builder and K-nearest-neighbour search, same numbers as the numpy path.
 
-``build_obs_kernel`` fills the whole ``(M, obs_dim)`` float32 observation including the
-K-nearest-neighbour search (insertion into a K-long sorted list per UAV, ties to the lower
-index, like the stable argsort of :func:`~hetnet_uav.env.observation.nearest_neighbours`).
+``build_obs_kernel`` fills the whole ``(M, obs_dim)`` float32 observation from the K
+nearest neighbours that :func:`nearest_neighbours_compiled` finds: below
+``KNN_GRID_MIN_UAVS`` by brute force (insertion into a K-long sorted list per UAV, ties to
+the lower index, like the stable argsort of
+:func:`~hetnet_uav.env.observation.nearest_neighbours`), above it over a uniform grid
+(:func:`hetnet_uav.sim.kernels.knn_grid`, O(M) per step; same result).
 """
 
 from __future__ import annotations
@@ -23,7 +26,8 @@ OWN, ATT, TGT, NB, LINK, MEAS, LOADS, WEIGHTS, DIRECTIVE = range(9)
 def _build_obs(pos, vel, target, quat, rates, serving, wr, sinr, rsrp, load_frac, alpha, directive,
                starts, k, p, out, nb_idx, nb_dist):  # pragma: no cover - compiled
     """p = [size_x, size_y, size_z, diag, v_scale, rates_scale, range, rate_scale, sinr_scale,
-    rsrp_offset, rsrp_scale, clip]. Writes ``out`` (zeroed here), ``nb_idx (M, K)``, ``nb_dist (M, K)``."""
+    rsrp_offset, rsrp_scale, clip]. Reads the K nearest neighbours ``nb_idx (M, K)`` (-1: none),
+    ``nb_dist (M, K)`` [m]; writes ``out`` (zeroed here)."""
     m = pos.shape[0]
     n = sinr.shape[1]
     clip = p[11]
@@ -49,25 +53,7 @@ def _build_obs(pos, vel, target, quat, rates, serving, wr, sinr, rsrp, load_frac
                 s2 += r * r
                 out[i, a + d] = r / p[d]
             out[i, a + 3] = math.sqrt(s2) * (1.0 / p[3])
-        # K nearest (all UAVs, nearest first), then masked by the sensing range
-        for q in range(k):
-            nb_idx[i, q] = -1
-            nb_dist[i, q] = np.inf
-        for j in range(m):
-            if j == i:
-                continue
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            dz = pos[j, 2] - pos[i, 2]
-            dd = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if k > 0 and dd < nb_dist[i, k - 1]:
-                q = k - 1
-                while q > 0 and dd < nb_dist[i, q - 1]:
-                    nb_dist[i, q] = nb_dist[i, q - 1]
-                    nb_idx[i, q] = nb_idx[i, q - 1]
-                    q -= 1
-                nb_dist[i, q] = dd
-                nb_idx[i, q] = j
+        # the K nearest (nearest first, from nearest_neighbours_compiled), masked by the sensing range
         a = starts[NB]
         if a >= 0:
             for q in range(k):
@@ -143,9 +129,16 @@ def _k_nearest(pos, k, nb_idx, nb_dist):  # pragma: no cover - compiled
 k_nearest_kernel = njit(cache=True)(_k_nearest) if njit is not None else None
 
 
-def nearest_neighbours_compiled(pos_m: np.ndarray, k: int, sensing_range_m: float):
+KNN_GRID_MIN_UAVS = 48  # from here on the grid search is faster than the O(M^2) loop (bench env)
+
+
+def nearest_neighbours_compiled(pos_m: np.ndarray, k: int, sensing_range_m: float, grid: bool | None = None):
     """Compiled twin of :func:`~hetnet_uav.env.observation.nearest_neighbours` (same
-    ``(idx, dist_m, mask)`` result, ~20x faster at M = 30); numpy fallback without numba."""
+    ``(idx, dist_m, mask)`` result, ~20x faster at M = 30); numpy fallback without numba.
+
+    :param grid: search over a uniform grid (True), by brute force (False); None: the grid
+        from ``KNN_GRID_MIN_UAVS`` UAVs on.
+    """
     if k_nearest_kernel is None:  # pragma: no cover
         from .observation import nearest_neighbours
 
@@ -154,5 +147,10 @@ def nearest_neighbours_compiled(pos_m: np.ndarray, k: int, sensing_range_m: floa
     m = pos.shape[0]
     idx = np.empty((m, k), dtype=np.int64)
     dist = np.empty((m, k))
-    k_nearest_kernel(pos, int(k), idx, dist)
+    if grid if grid is not None else m >= KNN_GRID_MIN_UAVS:
+        from hetnet_uav.sim.kernels import knn_grid
+
+        knn_grid(pos, int(k), idx, dist)
+    else:
+        k_nearest_kernel(pos, int(k), idx, dist)
     return idx, dist, dist <= sensing_range_m

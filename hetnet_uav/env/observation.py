@@ -77,11 +77,8 @@ def nearest_neighbours(pos_m: np.ndarray, k: int, sensing_range_m: float) -> tup
     d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
     d.flat[:: m + 1] = np.inf
     rows = np.arange(m)[:, None]
-    if 4 * kk < m:  # partial selection pays off only for large M
-        part = np.argpartition(d, kk - 1, axis=1)[:, :kk]
-        near = part[rows, np.argsort(d[rows, part], axis=1, kind="stable")]
-    else:
-        near = np.argsort(d, axis=1, kind="stable")[:, :kk]
+    # a full stable sort: argpartition would pick an arbitrary index among equal K-th distances
+    near = np.argsort(d, axis=1, kind="stable")[:, :kk]
     dist = d[rows, near]
     if kk < k:
         near = np.concatenate([near, np.full((m, k - kk), -1, dtype=near.dtype)], axis=1)
@@ -147,10 +144,11 @@ class ObservationBuilder:
     def build(self, x: ObservationInputs, neighbours=None) -> np.ndarray:
         """Return o_t (M, obs_dim) float32 (compiled kernel if ``use_numba``, else numpy).
 
-        :param neighbours: optional precomputed ``nearest_neighbours(...)`` result (numpy path).
+        :param neighbours: optional precomputed ``nearest_neighbours(pos_m, K' >= K, range)``
+            result (its first K columns are used); searched here when None.
         """
         if self._kernel is not None:
-            return self._fill_target_near(x, self._build_compiled(x))
+            return self._fill_target_near(x, self._build_compiled(x, neighbours))
         return self.build_numpy(x, neighbours)
 
     def _fill_target_near(self, x: ObservationInputs, out: np.ndarray) -> np.ndarray:
@@ -160,10 +158,19 @@ class ObservationBuilder:
             out[:, self.slices["target_near"]] = np.clip(rel * (1.0 / self.target_near_scale), -self.clip, self.clip)
         return out
 
-    def _build_compiled(self, x: ObservationInputs) -> np.ndarray:
+    def _build_compiled(self, x: ObservationInputs, neighbours=None) -> np.ndarray:
         m = x.pos_m.shape[0]
         out = np.empty((m, self.obs_dim), dtype=np.float32)
         k = self.k
+        if "neighbours" not in self.slices:
+            nb_idx, nb_dist = np.empty((m, k), dtype=np.int64), np.empty((m, k))  # not read
+        else:
+            if neighbours is None:
+                from .kernels import nearest_neighbours_compiled
+
+                neighbours = nearest_neighbours_compiled(x.pos_m, k, self.range_m)
+            nb_idx = np.ascontiguousarray(neighbours[0][:, :k], dtype=np.int64)
+            nb_dist = np.ascontiguousarray(neighbours[1][:, :k], dtype=np.float64)
         f64 = np.float64
         quat = x.quat_xyzw if x.quat_xyzw is not None else np.zeros((m, 4))
         rates = x.rates_rps if x.rates_rps is not None else np.zeros((m, 3))
@@ -174,8 +181,7 @@ class ObservationBuilder:
             np.ascontiguousarray(rates, dtype=f64), np.ascontiguousarray(x.serving, dtype=np.int64),
             np.ascontiguousarray(x.wr_mbps, dtype=f64), np.ascontiguousarray(x.sinr_db, dtype=f64),
             np.ascontiguousarray(x.rsrp_dbm, dtype=f64), load_frac, np.ascontiguousarray(x.alpha, dtype=f64),
-            np.ascontiguousarray(x.directive, dtype=np.int64), self._starts, k, self._params, out,
-            np.empty((m, k), dtype=np.int64), np.empty((m, k)),
+            np.ascontiguousarray(x.directive, dtype=np.int64), self._starts, k, self._params, out, nb_idx, nb_dist,
         )
         return out
 
@@ -200,7 +206,10 @@ class ObservationBuilder:
             out[:, a:a + 3] = rel / self.size_m
             out[:, a + 3] = np.sqrt(np.einsum("ij,ij->i", rel, rel)) * (1.0 / self.diag_m)
         if "neighbours" in s:
-            idx, _, mask = neighbours if neighbours is not None else nearest_neighbours(x.pos_m, self.k, self.range_m)
+            if neighbours is None:
+                idx, _, mask = nearest_neighbours(x.pos_m, self.k, self.range_m)
+            else:
+                idx, mask = neighbours[0][:, :self.k], neighbours[1][:, :self.k] <= self.range_m
             j = np.where(mask, idx, rows[:, None])  # absent -> self: relative features are exactly 0
             feat = out[:, s["neighbours"]].reshape(m, self.k, 7)
             feat[:, :, 0:3] = (x.pos_m[j] - x.pos_m[:, None, :]) * (1.0 / self.range_m)

@@ -24,6 +24,7 @@ import numpy as np
 
 _MAX_ROUNDS = 200
 _MAX_STALLED_ROUNDS = 10  # rounds in a row that place nothing: give up
+_DENSE_MAX_PAIRS = 2_000  # above this many candidate pairs the spacing check uses cell lists
 
 
 class Airspace:
@@ -123,7 +124,21 @@ class Airspace:
         return spawn[ok], target[ok]
 
     def _spaced(self, pts: np.ndarray, avoid: np.ndarray) -> np.ndarray:
-        """``(n,) bool``: keeps ``d_safe`` from ``avoid`` and from every earlier point of ``pts``."""
+        """``(n,) bool``: keeps ``d_safe`` from ``avoid`` and from every earlier point of ``pts``.
+
+        Over cell lists (:func:`~hetnet_uav.sim.kernels.spaced_grid`) once the (n + len(avoid))
+        x n distance matrices would be large; same result as :meth:`_spaced_dense`."""
+        if pts.shape[0] * (pts.shape[0] + avoid.shape[0]) > _DENSE_MAX_PAIRS:
+            from .kernels import spaced_grid
+
+            ok = np.empty(pts.shape[0], dtype=bool)
+            spaced_grid(np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(avoid, dtype=np.float64),
+                        self.d_safe_m, ok)
+            return ok
+        return self._spaced_dense(pts, avoid)
+
+    def _spaced_dense(self, pts: np.ndarray, avoid: np.ndarray) -> np.ndarray:
+        """:meth:`_spaced` by dense distance matrices (the reference; faster for few points)."""
         ok = np.ones(pts.shape[0], dtype=bool)
         if avoid.shape[0]:
             da = np.linalg.norm(pts[:, None, :] - avoid[None, :, :], axis=2)

@@ -201,13 +201,280 @@ def _pid_kernel(vel, quat, rates, v_cmd, integ, g, rpm_out):  # pragma: no cover
 pid_kernel = njit(cache=True, error_model="numpy")(_pid_kernel)
 
 
-def _events_kernel(pos, quat, target, diverged, size, d_safe, cos_flip, radius, obs_min, obs_max,
-                   flags, dist, pairs):  # pragma: no cover - compiled
-    """Fill ``flags (M,7)`` = [separation, ground, oob, obstacle, flipped, crashed, reached],
-    ``dist (M,)`` and ``pairs (M(M-1)/2, 2)``; return the number of violating pairs.
+# ---- neighbour search: a uniform grid (cell list) ------------------------------------------
+# Every O(M^2) pair loop of the swarm (separation events, mission spacing, K nearest
+# neighbours for the observations) runs over a cell list above GRID_MIN_UAVS; below it the
+# brute-force loops are faster than building the grid. Both give the same results.
 
-    Same definitions as the :class:`Airspace` methods (exact pairwise differences)."""
+GRID_MIN_UAVS = 64
+
+
+@njit(cache=True)
+def grid_build(pos, cell_m, max_cells):  # pragma: no cover - compiled
+    """Cell list over the finite rows of ``pos (M, 3)`` [m].
+
+    Cubic cells of edge ``h >= cell_m`` cover the bounding box of the finite points; ``h``
+    grows until at most ``max_cells`` cells do (memory stays O(M) for spread-out swarms).
+    :return: ``lo (3,)`` [m] corner, ``h`` [m], ``dims (3,)``, ``start (C + 1,)``, ``order (F,)``
+        and ``cell (M,)``: the points of cell c are ``order[start[c]:start[c + 1]]`` in
+        ascending index; ``cell[i] = -1`` for a row with a NaN / inf coordinate.
+        Cell id = ``(ix * dims[1] + iy) * dims[2] + iz``.
+    """
+    m = pos.shape[0]
+    lo = np.zeros(3)
+    hi = np.zeros(3)
+    first = True
+    finite = np.zeros(m, dtype=np.bool_)
+    for i in range(m):
+        x, y, z = pos[i, 0], pos[i, 1], pos[i, 2]
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+            finite[i] = True
+            if first:
+                lo[0], lo[1], lo[2] = x, y, z
+                hi[0], hi[1], hi[2] = x, y, z
+                first = False
+            else:
+                lo[0], lo[1], lo[2] = min(lo[0], x), min(lo[1], y), min(lo[2], z)
+                hi[0], hi[1], hi[2] = max(hi[0], x), max(hi[1], y), max(hi[2], z)
+    h = cell_m
+    dims = np.ones(3, dtype=np.int64)
+    while True:
+        total = 1.0
+        for d in range(3):
+            total *= math.floor((hi[d] - lo[d]) / h) + 1.0
+        if total <= max_cells:
+            break
+        h *= max(1.05, (total / max_cells) ** (1.0 / 3.0))  # float product: no int overflow
+    for d in range(3):
+        dims[d] = math.floor((hi[d] - lo[d]) / h) + 1
+    n_cells = dims[0] * dims[1] * dims[2]
+    cell = np.full(m, -1, dtype=np.int64)
+    start = np.zeros(n_cells + 1, dtype=np.int64)
+    for i in range(m):
+        if finite[i]:
+            ix = min(int((pos[i, 0] - lo[0]) / h), dims[0] - 1)
+            iy = min(int((pos[i, 1] - lo[1]) / h), dims[1] - 1)
+            iz = min(int((pos[i, 2] - lo[2]) / h), dims[2] - 1)
+            c = (ix * dims[1] + iy) * dims[2] + iz
+            cell[i] = c
+            start[c + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(start[n_cells], dtype=np.int64)
+    for i in range(m):  # ascending i: every cell's list stays in index order
+        c = cell[i]
+        if c >= 0:
+            order[fill[c]] = i
+            fill[c] += 1
+    return lo, h, dims, start, order, cell
+
+
+@njit(cache=True, inline="always")
+def hi_of(lo, h, dims):  # pragma: no cover - compiled
+    """Upper corner [m] of a grid from :func:`grid_build`."""
+    return lo + h * dims.astype(np.float64)
+
+
+@njit(cache=True)
+def sorted_positions(pos, order):  # pragma: no cover - compiled
+    """``pos[order]`` as a contiguous ``(F, 3)`` copy: the scans then read memory in order."""
+    sp = np.empty((order.shape[0], 3))
+    for s in range(order.shape[0]):
+        j = order[s]
+        sp[s, 0], sp[s, 1], sp[s, 2] = pos[j, 0], pos[j, 1], pos[j, 2]
+    return sp
+
+
+@njit(cache=True, inline="always")
+def _knn_scan(sp, order, s0, s1, i, px, py, pz, k, bi, bd):  # pragma: no cover - compiled
+    """Offer the UAVs ``order[s0:s1]`` (but i) to the K-long list ``bi`` / ``bd``, kept in
+    (distance, index) order: the order of a stable argsort over all UAVs."""
+    last = k - 1
+    for s in range(s0, s1):
+        j = order[s]
+        if j == i:
+            continue
+        dx = sp[s, 0] - px
+        dy = sp[s, 1] - py
+        dz = sp[s, 2] - pz
+        dd = math.sqrt((dx * dx + dz * dz) + dy * dy)  # einsum's order: the numpy path's distances to the bit
+        if dd < bd[last] or (dd == bd[last] and j < bi[last]):
+            q = last
+            while q > 0 and (dd < bd[q - 1] or (dd == bd[q - 1] and j < bi[q - 1])):
+                bd[q] = bd[q - 1]
+                bi[q] = bi[q - 1]
+                q -= 1
+            bd[q] = dd
+            bi[q] = j
+
+
+@njit(cache=True)
+def knn_grid(pos, k, nb_idx, nb_dist):  # pragma: no cover - compiled
+    """The K nearest other UAVs of every UAV over a cell list, at any distance.
+
+    The grid has about two UAVs per cell of the swarm's bounding box (its edge follows the
+    density, not the sensing range: in the congested corridor a 50 m cell holds hundreds of
+    UAVs). Rings of cells around the UAV's cell are searched until the K-th distance is
+    below the ring's lower bound ``r h``. Same result as the brute-force insertion search:
+    nearest first, ties to the lower index, ``-1`` / ``inf`` when fewer than K other
+    (finite) UAVs exist, no neighbours for a row with a NaN / inf coordinate.
+    Writes ``nb_idx (M, K)``, ``nb_dist (M, K)`` [m].
+    """
+    m = pos.shape[0]
+    lo, h, dims, start, order, cell = grid_build(pos, 1e-9, max(m // 2, 1))
+    sp = sorted_positions(pos, order)
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    r_all = max(nx, max(ny, nz))
+    # slack for the rounding of a cell index (a point may sit an ulp outside its cell)
+    slack_m = 1e-9 * h + 1e-15 * (max(np.abs(lo).max(), np.abs(hi_of(lo, h, dims)).max()))
+    bi = np.empty(max(k, 1), dtype=np.int64)  # local lists: the compiler keeps them out of the output arrays
+    bd = np.empty(max(k, 1))
+    for i in range(m):  # rows with a NaN / inf coordinate (not in the grid) have no neighbours
+        if cell[i] < 0:
+            for q in range(k):
+                nb_idx[i, q] = -1
+                nb_dist[i, q] = np.inf
+    for si in range(order.shape[0]):  # queries in cell order: neighbouring queries share cached cells
+        i = order[si]
+        for q in range(k):
+            bi[q] = -1
+            bd[q] = np.inf
+        c = cell[i]
+        if k > 0:
+            iz = c % nz
+            iy = (c // nz) % ny
+            ix = c // (nz * ny)
+            px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+            for r in range(r_all):
+                for x in range(max(ix - r, 0), min(ix + r, nx - 1) + 1):
+                    edge_x = x == ix - r or x == ix + r
+                    for y in range(max(iy - r, 0), min(iy + r, ny - 1) + 1):
+                        col = (x * ny + y) * nz
+                        if edge_x or y == iy - r or y == iy + r:  # a whole z column of ring r: one run of order
+                            _knn_scan(sp, order, start[col + max(iz - r, 0)], start[col + min(iz + r, nz - 1) + 1],
+                                      i, px, py, pz, k, bi, bd)
+                        else:  # inside the ring only its two z faces (r > 0 here)
+                            if iz - r >= 0:
+                                cc = col + iz - r
+                                _knn_scan(sp, order, start[cc], start[cc + 1], i, px, py, pz, k, bi, bd)
+                            if iz + r < nz:
+                                cc = col + iz + r
+                                _knn_scan(sp, order, start[cc], start[cc + 1], i, px, py, pz, k, bi, bd)
+                if bd[k - 1] < r * h - slack_m:
+                    break  # every unvisited cell lies >= r h away
+        for q in range(k):
+            nb_idx[i, q] = bi[q]
+            nb_dist[i, q] = bd[q]
+
+
+@njit(cache=True)
+def separation_grid(pos, d_safe, flags, pairs):  # pragma: no cover - compiled
+    """All pairs ``i < j`` closer than ``d_safe`` over a cell list of edge >= d_safe (a
+    pair lies in adjacent cells). Sets ``flags[:, 0]``, writes the first ``len(pairs)`` pairs
+    in the brute-force order (i, then j ascending) and returns the number of pairs (may
+    exceed ``len(pairs)``: the caller then grows the buffer and calls again)."""
+    m = pos.shape[0]
+    _, _, dims, start, order, cell = grid_build(pos, d_safe * (1.0 + 1e-9), 2 * m + 64)
+    sp = sorted_positions(pos, order)
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    cap = pairs.shape[0]
+    close = np.empty(m, dtype=np.int64)  # partners j > i of the current i
+    n_pairs = 0
+    for i in range(m):
+        flags[i, 0] = False
+    for i in range(m):
+        c = cell[i]
+        if c < 0:
+            continue
+        iz = c % nz
+        iy = (c // nz) % ny
+        ix = c // (nz * ny)
+        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+        n_close = 0
+        z0, z1 = max(iz - 1, 0), min(iz + 1, nz - 1) + 1
+        for x in range(max(ix - 1, 0), min(ix + 1, nx - 1) + 1):
+            for y in range(max(iy - 1, 0), min(iy + 1, ny - 1) + 1):
+                col = (x * ny + y) * nz
+                for s in range(start[col + z0], start[col + z1]):  # cells z0..z1-1 of a column: one run
+                    j = order[s]
+                    if j > i:
+                        dx = px - sp[s, 0]
+                        dy = py - sp[s, 1]
+                        dz = pz - sp[s, 2]
+                        if math.sqrt(dx * dx + dy * dy + dz * dz) < d_safe:
+                            q = n_close  # insertion: partners in ascending j
+                            while q > 0 and close[q - 1] > j:
+                                close[q] = close[q - 1]
+                                q -= 1
+                            close[q] = j
+                            n_close += 1
+        for q in range(n_close):
+            j = close[q]
+            flags[i, 0] = True
+            flags[j, 0] = True
+            if n_pairs < cap:
+                pairs[n_pairs, 0] = i
+                pairs[n_pairs, 1] = j
+            n_pairs += 1
+    return n_pairs
+
+
+@njit(cache=True)
+def spaced_grid(pts, avoid, d_safe, ok):  # pragma: no cover - compiled
+    """``ok[i]``: point i keeps ``d_safe`` from every row of ``avoid`` and from every earlier
+    point ``j < i`` of ``pts`` (the rule of ``Airspace._spaced``), over cell lists of edge >=
+    d_safe. A non-finite ``avoid`` row rejects every point (its distances compare False)."""
+    n = pts.shape[0]
+    for i in range(n):
+        ok[i] = True
+    na = avoid.shape[0]
+    for a in range(na):
+        if not (math.isfinite(avoid[a, 0]) and math.isfinite(avoid[a, 1]) and math.isfinite(avoid[a, 2])):
+            for i in range(n):
+                ok[i] = False
+            return
+    for pass_ in range(2):
+        ref = avoid if pass_ == 0 else pts
+        if ref.shape[0] == 0:
+            continue
+        lo, h, dims, start, order, _ = grid_build(ref, d_safe * (1.0 + 1e-9), 2 * ref.shape[0] + 64)
+        sp = sorted_positions(ref, order)
+        nx, ny, nz = dims[0], dims[1], dims[2]
+        for i in range(n):
+            if not ok[i]:
+                continue
+            fx = math.floor((pts[i, 0] - lo[0]) / h)
+            fy = math.floor((pts[i, 1] - lo[1]) / h)
+            fz = math.floor((pts[i, 2] - lo[2]) / h)
+            if not (-2.0 < fx < nx + 1.0 and -2.0 < fy < ny + 1.0 and -2.0 < fz < nz + 1.0):
+                continue  # far outside the grid: no point within d_safe
+            ix, iy, iz = int(fx), int(fy), int(fz)
+            z0, z1 = max(iz - 1, 0), min(iz + 1, nz - 1) + 1
+            if z0 >= z1:
+                continue
+            for x in range(max(ix - 1, 0), min(ix + 1, nx - 1) + 1):
+                for y in range(max(iy - 1, 0), min(iy + 1, ny - 1) + 1):
+                    col = (x * ny + y) * nz
+                    for s in range(start[col + z0], start[col + z1]):  # one run of order per column
+                        j = order[s]
+                        if pass_ == 1 and j >= i:
+                            continue
+                        dx = pts[i, 0] - sp[s, 0]
+                        dy = pts[i, 1] - sp[s, 1]
+                        dz = pts[i, 2] - sp[s, 2]
+                        # the summation orders of np.linalg.norm (avoid) and einsum (pts)
+                        d2 = dx * dx + dy * dy + dz * dz if pass_ == 0 else (dx * dx + dz * dz) + dy * dy
+                        if not (math.sqrt(d2) >= d_safe):
+                            ok[i] = False
+                            break
+
+
+@njit(cache=True)
+def separation_brute(pos, d_safe, flags, pairs):  # pragma: no cover - compiled
+    """:func:`separation_grid` by the O(M^2) loop over all pairs (faster for small M)."""
     m_n = pos.shape[0]
+    cap = pairs.shape[0]
     for m in range(m_n):
         flags[m, 0] = False
     n_pairs = 0
@@ -219,9 +486,26 @@ def _events_kernel(pos, quat, target, diverged, size, d_safe, cos_flip, radius, 
             if math.sqrt(dx * dx + dy * dy + dz * dz) < d_safe:
                 flags[i, 0] = True
                 flags[j, 0] = True
-                pairs[n_pairs, 0] = i
-                pairs[n_pairs, 1] = j
+                if n_pairs < cap:
+                    pairs[n_pairs, 0] = i
+                    pairs[n_pairs, 1] = j
                 n_pairs += 1
+    return n_pairs
+
+
+def _events_kernel(pos, quat, target, diverged, size, d_safe, cos_flip, radius, obs_min, obs_max,
+                   flags, dist, pairs):  # pragma: no cover - compiled
+    """Fill ``flags (M,7)`` = [separation, ground, oob, obstacle, flipped, crashed, reached],
+    ``dist (M,)`` and the first ``len(pairs)`` violating pairs; return the number of pairs
+    (more than ``len(pairs)``: the caller grows the buffer and calls again).
+
+    Same definitions as the :class:`Airspace` methods (exact pairwise differences); the
+    pair search runs over a cell list from ``GRID_MIN_UAVS`` UAVs on."""
+    m_n = pos.shape[0]
+    if m_n >= GRID_MIN_UAVS:
+        n_pairs = separation_grid(pos, d_safe, flags, pairs)
+    else:
+        n_pairs = separation_brute(pos, d_safe, flags, pairs)
     for m in range(m_n):
         x, y, z = pos[m, 0], pos[m, 1], pos[m, 2]
         flags[m, 1] = z <= 0.0
@@ -275,3 +559,4 @@ def _fused_step(ids, velocity_mode, vel_table, amot_table, hover_rpm, max_rpm, p
 
 
 fused_step = njit(cache=True, error_model="numpy")(_fused_step)
+

@@ -81,7 +81,9 @@ class QuadSwarm:
         m = self.num_uavs
         self._flags = np.zeros((m, 7), dtype=bool)
         self._dist = np.zeros(m)
-        self._pairs = np.zeros((m * (m - 1) // 2, 2), dtype=np.int64)
+        # separation pairs buffer: every pair for small M, else grown on demand (M(M-1)/2 rows
+        # would be 800 MB at M = 10,000)
+        self._pairs = np.zeros((min(m * (m - 1) // 2, max(4 * m, 8192)), 2), dtype=np.int64)
         self._v_cmd = np.zeros((m, 3))
         self._velocity_mode = self.mode == "velocity"
         self._hover_rpm, self._max_rpm = self.airframe.hover_rpm, self.airframe.max_rpm
@@ -194,7 +196,21 @@ class QuadSwarm:
         if n < 0:
             self.primitives.check(ids, self.num_uavs)  # raises the precise message
         self.step_count += 1
+        if n > self._pairs.shape[0]:
+            n = self._events_compiled()  # more pairs than the buffer holds: grow it, recount
         return self._simstep(n)
+
+    def _events_compiled(self) -> int:
+        """Events of the current state into ``_flags``, ``_dist``, ``_pairs`` (grown until every
+        separation pair fits); returns the number of pairs."""
+        b, sp = self.backend, self.airspace
+        while True:
+            n = events_kernel(b.pos_m, b.quat_xyzw, self._target, b.diverged, sp.size_m, sp.d_safe_m,
+                              self._cos_flip, self.target_radius_m, sp.obstacle_min_m, sp.obstacle_max_m,
+                              self._flags, self._dist, self._pairs)
+            if n <= self._pairs.shape[0]:
+                return n
+            self._pairs = np.zeros((2 * n, 2), dtype=np.int64)
 
     def _simstep(self, n: int) -> SimStep:
         f = self._flags.copy()
@@ -207,11 +223,7 @@ class QuadSwarm:
         b, sp = self.backend, self.airspace
         pos, q = b.pos_m, b.quat_xyzw
         if self._use_numba:
-            f = self._flags
-            n = events_kernel(pos, q, self._target, b.diverged, sp.size_m, sp.d_safe_m, self._cos_flip,
-                              self.target_radius_m, sp.obstacle_min_m, sp.obstacle_max_m, f, self._dist,
-                              self._pairs)
-            return self._simstep(n)
+            return self._simstep(self._events_compiled())
         separation, pairs = sp.separation(pos)
         ground = sp.ground(pos)
         oob = sp.out_of_bounds(pos)

@@ -1,0 +1,184 @@
+"""Uniform-grid (cell list) neighbour searches against brute force on random and crafted swarms.
+
+Every grid kernel must give exactly the brute-force answer: the K nearest neighbours
+(order, ties to the lower index, padding), the separation pairs (and their order) and the
+spacing rule of mission sampling. Lattice positions make distances exact, so ties are real.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from hetnet_uav.config import compose
+from hetnet_uav.env.kernels import k_nearest_kernel, nearest_neighbours_compiled
+from hetnet_uav.env.observation import nearest_neighbours
+from hetnet_uav.sim import kernels as sk
+from hetnet_uav.sim.airspace import Airspace
+
+D_SAFE = 5.0
+
+
+def _swarm(kind: str, m: int, rng: np.random.Generator) -> np.ndarray:
+    """(m, 3) positions [m] of one test family."""
+    if kind == "uniform":  # the whole airspace: mostly empty cells
+        return rng.uniform(0, [1000, 1000, 300], (m, 3))
+    if kind == "corridor":  # the congested corridor, a tenth of the UAVs thrown outside the airspace
+        pos = np.c_[rng.uniform(20, 980, m), rng.uniform(480, 520, m), rng.uniform(100, 140, m)]
+        out = rng.random(m) < 0.1
+        pos[out] *= rng.uniform(-3, 3, (int(out.sum()), 3))
+        return pos
+    if kind == "lattice":  # integer multiples of 2.5 m: many exactly equal distances
+        return rng.integers(0, 6, (m, 3)).astype(float) * 2.5
+    if kind == "clusters":  # two tight clusters 5 km apart: the grid between them is empty
+        pos = rng.normal(0, 3, (m, 3))
+        pos[: m // 2] += 5000.0
+        return pos
+    if kind == "nonfinite":  # NaN / inf rows never neighbour anyone and have no neighbours
+        pos = rng.uniform(0, 100, (m, 3))
+        pos[rng.random(m) < 0.1] = np.nan
+        pos[rng.random(m) < 0.05, 1] = np.inf
+        return pos
+    raise ValueError(kind)
+
+
+KINDS = ("uniform", "corridor", "lattice", "clusters", "nonfinite")
+
+
+def _brute_knn(pos, k):
+    idx, dist = np.empty((pos.shape[0], k), dtype=np.int64), np.empty((pos.shape[0], k))
+    k_nearest_kernel(pos, k, idx, dist)
+    return idx, dist
+
+
+def _grid_knn(pos, k):
+    idx, dist = np.empty((pos.shape[0], k), dtype=np.int64), np.empty((pos.shape[0], k))
+    sk.knn_grid(pos, k, idx, dist)
+    return idx, dist
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("m,k", [(1, 4), (2, 4), (5, 8), (60, 4), (333, 4), (200, 1), (150, 0), (97, 7)])
+def test_knn_grid_equals_brute_force(kind, m, k):
+    rng = np.random.default_rng(m * 10 + k)
+    pos = _swarm(kind, m, rng)
+    bi, bd = _brute_knn(pos, k)
+    gi, gd = _grid_knn(pos, k)
+    np.testing.assert_array_equal(gi, bi)
+    np.testing.assert_array_equal(gd, bd)
+    if kind != "nonfinite":  # the numpy reference (argsort over the distance matrix) agrees too
+        ni, nd, _ = nearest_neighbours(pos, k, 50.0)
+        np.testing.assert_array_equal(gi, ni)
+        np.testing.assert_array_equal(gd, nd)
+
+
+def test_knn_grid_ties_go_to_the_lower_index_and_k_beyond_the_swarm_pads():
+    # UAV 0 at the origin, 1..4 all at exactly 3 m from it (one per axis direction), 5 at 4 m
+    pos = np.array([[0, 0, 0], [0, 3, 0], [3, 0, 0], [0, 0, 3], [-3, 0, 0], [4, 0, 0.0]]) + 100.0
+    gi, gd = _grid_knn(pos, 7)
+    assert gi[0].tolist() == [1, 2, 3, 4, 5, -1, -1]
+    assert gd[0, :5].tolist() == [3.0, 3.0, 3.0, 3.0, 4.0] and np.isinf(gd[0, 5:]).all()
+    # 5 is 1 m from 2 and 7 m from 4; 2 and 5 see each other first
+    assert gi[5, 0] == 2 and gd[5, 0] == 1.0 and gi[2, 0] == 5
+    bi, bd = _brute_knn(pos, 7)
+    np.testing.assert_array_equal(gi, bi)
+    np.testing.assert_array_equal(gd, bd)
+
+
+def test_nearest_neighbours_compiled_same_on_both_paths_and_mask_by_range():
+    rng = np.random.default_rng(3)
+    pos = _swarm("corridor", 400, rng)
+    a = nearest_neighbours_compiled(pos, 4, 50.0, grid=True)
+    b = nearest_neighbours_compiled(pos, 4, 50.0, grid=False)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    assert np.array_equal(a[2], a[1] <= 50.0) and a[2].any() and not a[2].all()
+
+
+def _brute_pairs(pos):
+    """Pairs i < j closer than d_safe, written out over all pairs."""
+    with np.errstate(invalid="ignore"):  # NaN rows: no pairs
+        return [(i, j) for i, j in itertools.combinations(range(pos.shape[0]), 2)
+                if np.sqrt(((pos[i] - pos[j]) ** 2).sum()) < D_SAFE]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("m", [1, 2, 70, 250])
+def test_separation_grid_equals_brute_force(kind, m):
+    rng = np.random.default_rng(m)
+    pos = _swarm(kind, m, rng)
+    if kind in ("uniform", "corridor"):
+        pos = pos * 0.05  # crowd them so that there are pairs
+    f_b, f_g = np.zeros((m, 7), bool), np.zeros((m, 7), bool)
+    p_b, p_g = np.zeros((m * m, 2), np.int64), np.zeros((m * m, 2), np.int64)
+    n_b = sk.separation_brute(pos, D_SAFE, f_b, p_b)
+    n_g = sk.separation_grid(pos, D_SAFE, f_g, p_g)
+    assert n_g == n_b
+    np.testing.assert_array_equal(p_g[:n_g], p_b[:n_b])  # same pairs in the same order
+    np.testing.assert_array_equal(f_g[:, 0], f_b[:, 0])
+    if m <= 70:
+        assert [tuple(p) for p in p_g[:n_g].tolist()] == _brute_pairs(pos)
+    if kind == "lattice" and m > 2:
+        assert n_g > 0  # 2.5 m lattice neighbours are pairs, exactly 5 m apart are not
+        assert all(np.sqrt(((pos[i] - pos[j]) ** 2).sum()) < D_SAFE for i, j in p_g[:n_g])
+
+
+def test_separation_grid_reports_every_pair_beyond_the_buffer():
+    rng = np.random.default_rng(0)
+    pos = rng.uniform(0, 2.0, (100, 3))  # all within 3.5 m: 4950 pairs
+    flags, pairs = np.zeros((100, 7), bool), np.zeros((10, 2), np.int64)
+    assert sk.separation_grid(pos, D_SAFE, flags, pairs) == 4950
+    assert pairs.tolist() == [[0, j] for j in range(1, 11)]
+    assert sk.separation_brute(pos, D_SAFE, flags, pairs) == 4950
+
+
+def test_swarm_grows_its_pair_buffer():
+    from hetnet_uav.sim.swarm import QuadSwarm
+
+    cfg = compose(["scenario.num_uavs=200"])
+    sw = QuadSwarm(cfg.physics, cfg.scenario, seed=0)
+    assert sw._pairs.shape[0] == 8192 < 200 * 199 // 2
+    rng = np.random.default_rng(1)
+    pos = np.array([500.0, 500.0, 120.0]) + rng.uniform(0, 2.0, (200, 3))  # every pair violates
+    sw.set_state(np.arange(200), pos)
+    st = sw.events()
+    assert st.separation_pairs.shape == (19900, 2) and st.separation.all()
+    assert st.separation_pairs.tolist() == [list(p) for p in itertools.combinations(range(200), 2)]
+    st = sw.step(np.zeros(200, dtype=np.int64))  # the fused step keeps the grown buffer
+    assert st.separation_pairs.shape[0] == len(_brute_pairs(np.asarray(sw.pos_m)))
+    sw.close()
+
+
+@pytest.mark.parametrize("n,na", [(1, 0), (40, 0), (300, 500), (900, 50), (10, 2000)])
+def test_spaced_grid_equals_dense(n, na):
+    sp = Airspace(compose([]).scenario)
+    rng = np.random.default_rng(n + na)
+    box = np.array([100.0, 30.0, 30.0])
+    pts, avoid = rng.uniform(0, box, (n, 3)), rng.uniform(0, box, (na, 3))
+    avoid[: na // 10] += 1000.0  # some far outside the points' grid
+    ok = np.empty(n, dtype=bool)
+    sk.spaced_grid(pts, avoid, D_SAFE, ok)
+    np.testing.assert_array_equal(ok, sp._spaced_dense(pts, avoid))
+    assert ok[0] == (na == 0 or bool((np.linalg.norm(avoid - pts[0], axis=1) >= D_SAFE).all()))
+
+
+def test_mission_sampling_same_missions_on_the_grid_path(monkeypatch):
+    import hetnet_uav.sim.airspace as airspace
+
+    sp = Airspace(compose([]).scenario)
+    monkeypatch.setattr(airspace, "_DENSE_MAX_PAIRS", 10**12)
+    dense = sp.sample_missions(np.random.default_rng(5), 400)
+    monkeypatch.setattr(airspace, "_DENSE_MAX_PAIRS", 0)
+    grid = sp.sample_missions(np.random.default_rng(5), 400)
+    for a, b in zip(dense, grid):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_large_swarm_spawns_keep_d_safe():
+    sp = Airspace(compose(["scenario.num_uavs=3000"]).scenario)
+    spawn, target = sp.sample_missions(np.random.default_rng(0), 3000)
+    for pts in (spawn, target):
+        flags, pairs = np.zeros((3000, 7), bool), np.zeros((16, 2), np.int64)
+        assert sk.separation_grid(pts, D_SAFE, flags, pairs) == 0
