@@ -328,6 +328,31 @@ def test_reset_uavs_attaches_best_node_and_clears_counters():
     assert state.handover[0] == (state.serving[0] == 3)  # others keep this step's flags
 
 
+@pytest.mark.parametrize("fading", [True, False])
+def test_reset_uavs_recomputes_only_the_respawned_rows(fading):
+    """Others unmoved: only the respawned rows get new channels (same state as recomputing all)."""
+    over = [] if fading else ["radio.channel.fading=false"]
+    fast, full = make_net(40, 4, over, seed=3), make_net(40, 4, over, seed=3)
+    rng = np.random.default_rng(2)
+    pos = rng.uniform([0, 0, 50], [1000, 1000, 250], (40, 3))
+    for net in (fast, full):
+        net.reset(pos)
+        net.step(pos, np.full(40, -1))
+    before = fast.last.rsrp_dbm.copy()
+    new = pos.copy()
+    new[[4, 17]] = [[10.0, 20.0, 60.0], [990.0, 980.0, 240.0]]
+    full._rx_mw = None  # forces the recompute of every row
+    a, b = fast.reset_uavs([4, 17], new), full.reset_uavs([4, 17], new)
+    for name in ("serving", "handover", "refused", "load"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    for name in ("sinr_db", "rsrp_dbm", "rate_bps", "wr_mbps"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-9, atol=1e-9)
+    others = np.setdiff1d(np.arange(40), [4, 17])
+    assert np.array_equal(a.rsrp_dbm[others], before[others])  # unmoved rows: this step's values, bit for bit
+    assert not np.allclose(a.rsrp_dbm[[4, 17]], before[[4, 17]])
+    np.testing.assert_array_equal(fast.last.rsrp_dbm, a.rsrp_dbm)
+
+
 def test_reproducible_with_seed():
     def run(seed):
         net = make_net(5, 4, seed=seed)

@@ -182,3 +182,56 @@ def test_large_swarm_spawns_keep_d_safe():
     for pts in (spawn, target):
         flags, pairs = np.zeros((3000, 7), bool), np.zeros((16, 2), np.int64)
         assert sk.separation_grid(pts, D_SAFE, flags, pairs) == 0
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("m,k,n_moved", [(3, 4, 1), (80, 4, 1), (300, 4, 5), (200, 6, 30), (60, 1, 60)])
+def test_knn_update_after_moves_equals_a_new_search(kind, m, k, n_moved):
+    rng = np.random.default_rng(m + n_moved)
+    pos = _swarm(kind, m, rng)
+    idx, dist = _grid_knn(pos, k)
+    moved = rng.choice(m, size=n_moved, replace=False)
+    new = _swarm(kind, m, rng)[:n_moved]
+    new[: n_moved // 2] = pos[(moved[: n_moved // 2] + 1) % m]  # onto another UAV: distance 0, a tie
+    pos[moved] = new
+    sk.knn_update(pos, moved.astype(np.int64), idx, dist)
+    bi, bd = _brute_knn(pos, k)
+    np.testing.assert_array_equal(idx, bi)
+    np.testing.assert_array_equal(dist, bd)
+
+
+def test_env_observations_with_respawn_updates_equal_fresh_searches():
+    """The env's shared, incrementally updated neighbour lists equal a new search every step."""
+    from hetnet_uav.env.core import SwarmEnv
+
+    env = SwarmEnv(compose(["scenario.num_uavs=120"]))
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    n_ended = 0
+    for _ in range(60):
+        obs, _, term, trunc, info = env.step(rng.integers(0, env.n_actions, 120))
+        n_ended += int((term | trunc).sum())
+        pos = np.asarray(env.swarm.pos_m)
+        fresh = nearest_neighbours_compiled(pos, 4, env.obs_builder.range_m, grid=False)
+        snap = env.snapshot()
+        np.testing.assert_array_equal(snap["neighbour_idx"], fresh[0])
+        np.testing.assert_array_equal(snap["neighbour_dist_m"], fresh[1])
+    assert n_ended > 0  # the update path ran
+    env.close()
+
+
+@pytest.mark.parametrize("k", [1, 7, 40])
+def test_respawn_sampling_same_missions_with_prebuilt_grids(monkeypatch, k):
+    """Missions placed among 2,000 flying UAVs: dense checks and per-call cell lists agree."""
+    import hetnet_uav.sim.airspace as airspace
+
+    sp = Airspace(compose([]).scenario)
+    flying_p, flying_t = sp.sample_missions(np.random.default_rng(1), 2000)
+    monkeypatch.setattr(airspace, "_DENSE_MAX_PAIRS", 10**12)
+    dense = sp.sample_missions(np.random.default_rng(k), k, flying_p, flying_t)
+    monkeypatch.setattr(airspace, "_DENSE_MAX_PAIRS", 0)
+    grid = sp.sample_missions(np.random.default_rng(k), k, flying_p, flying_t)
+    for a, b in zip(dense, grid):
+        np.testing.assert_array_equal(a, b)
+    for new, old in zip(grid, (flying_p, flying_t)):
+        assert np.linalg.norm(new[:, None] - old[None], axis=2).min() >= D_SAFE

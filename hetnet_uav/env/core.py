@@ -18,6 +18,15 @@ from gymnasium import spaces
 from .actions import HybridActionCodec
 from .haps import DIRECTIVE_NAMES, HapsDirectives, meta_observation
 from .kernels import nearest_neighbours_compiled
+
+try:
+    from hetnet_uav.sim.kernels import knn_update
+except ImportError:  # pragma: no cover - no numba
+    knn_update = None
+
+# respawns of more slots than this in one step: a new grid search is cheaper than the update
+# (measured: at M = 3,000 the update of 32 moved slots costs about half a new search)
+_KNN_UPDATE_MAX_MOVED = 32
 from .metrics import EpisodeAccumulator, crash_cause_codes
 from .observation import ObservationBuilder, ObservationInputs, nearest_neighbours
 from .reward import CRASH_CAUSES, RewardModel, check_simplex, scalarize
@@ -153,20 +162,40 @@ class SwarmEnv:
         """Positions handed to the radio, clipped into the airspace (a crashed UAV may be outside)."""
         return np.clip(self.swarm.pos_m, 0.0, self.airspace_size_m)
 
-    def _neighbours(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _neighbours(self, moved: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The ``max(K, 1)`` nearest neighbours ``(idx, dist_m, in_range)`` of the current
         positions, searched once per state: the proximity penalty, the observation and
-        :meth:`snapshot` share them (recomputed when the positions changed)."""
+        :meth:`snapshot` share them (recomputed when the positions changed).
+
+        :param moved: slots that alone moved since the last search (the respawned ones): a
+            few are updated in O(M) each (``knn_update``) instead of a new O(M) grid search.
+        """
         pos = np.asarray(self.swarm.pos_m, dtype=np.float64)
-        if self._nb_pos is None or not np.array_equal(pos, self._nb_pos):
-            self._nb = nearest_neighbours_compiled(pos, max(1, self.obs_builder.k), self.obs_builder.range_m)
-            self._nb_pos = pos.copy()
+        if self._nb_pos is not None and np.array_equal(pos, self._nb_pos):
+            return self._nb
+        if (moved is not None and self._nb_pos is not None and knn_update is not None
+                and 0 < moved.size <= min(_KNN_UPDATE_MAX_MOVED, self.num_uavs // 16)):
+            still = np.ones(self.num_uavs, dtype=bool)
+            still[moved] = False
+            if np.array_equal(pos[still], self._nb_pos[still]):
+                idx, dist = self._nb[0].copy(), self._nb[1].copy()
+                knn_update(pos, np.asarray(moved, dtype=np.int64), idx, dist)
+                self._nb, self._nb_pos = (idx, dist, dist <= self.obs_builder.range_m), pos.copy()
+                return self._nb
+        self._nb = nearest_neighbours_compiled(pos, max(1, self.obs_builder.k), self.obs_builder.range_m)
+        self._nb_pos = pos.copy()
         return self._nb
 
-    def _observe(self, radio_pos=None) -> np.ndarray:
+    def _observe(self, radio_pos=None, moved=None) -> np.ndarray:
+        """Observations of the current state; ``moved``: only these slots moved since the
+        last call (respawns), so only their zones are looked up again."""
         sw, ln = self.swarm, self._link
         pos = np.asarray(sw.pos_m)
-        self._zone = self.zones.zone_of(self._radio_pos() if radio_pos is None else radio_pos)
+        if moved is not None and self._zone.shape == (self.num_uavs,):
+            self._zone = self._zone.copy()  # the old array may sit in a caller's snapshot
+            self._zone[moved] = self.zones.zone_of(np.clip(pos[moved], 0.0, self.airspace_size_m))
+        else:
+            self._zone = self.zones.zone_of(self._radio_pos() if radio_pos is None else radio_pos)
         x = ObservationInputs(
             pos_m=pos, vel_mps=np.asarray(sw.vel_mps), target_m=np.asarray(sw.target_m),
             serving=np.asarray(ln.serving), wr_mbps=np.asarray(ln.wr_mbps), sinr_db=np.asarray(ln.sinr_db),
@@ -241,7 +270,8 @@ class SwarmEnv:
             if out is not None:
                 self._link = out
             self.weights[idx] = self.reward_model.default_alpha
-            obs = self._observe()
+            self._neighbours(moved=idx)
+            obs = self._observe(moved=idx)
         return obs, r_vec, terminated, truncated, info
 
     def _apply_override(self) -> None:

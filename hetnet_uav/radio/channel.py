@@ -123,9 +123,10 @@ class RicianFading:
         """One AR(1) step with the ``CN(0, 1)`` draws ``innovation`` (shape of the state)."""
         self.scatter = self.rho * self.scatter + self.innovation * innovation
 
-    def power(self, los: np.ndarray) -> np.ndarray:
-        """Power gain ``|h|^2`` for the current scatter state, ``(M, N)`` (LoS: Rician, NLoS: Rayleigh)."""
-        s = self.scatter
+    def power(self, los: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Power gain ``|h|^2`` for the current scatter state, ``(M, N)`` (LoS: Rician, NLoS: Rayleigh);
+        ``(k, N)`` of the UAVs ``rows`` if given (``los`` then holds those rows)."""
+        s = self.scatter if rows is None else self.scatter[rows]
         re = np.where(los, self.los_amplitude + self.los_scatter * s.real, s.real)
         im = np.where(los, self.los_scatter * s.imag, s.imag)
         return re * re + im * im

@@ -159,6 +159,8 @@ class ITNTN:
         self.forbidden: np.ndarray | None = None
         self.last: LinkState | None = None
         self._prev_pos_m: np.ndarray | None = None
+        self._rsrp_dbm: np.ndarray | None = None  # (M, N) of the latest channel state [dBm]
+        self._rx_mw: np.ndarray | None = None  # (M, N) faded received power [mW]
         self._outage_left_s = np.zeros(m)  # handover interruption still to come [s]
         self._outage_frac = np.zeros(m)  # share of the current step in outage
 
@@ -177,6 +179,7 @@ class ITNTN:
         self._los.reset(p_los, self.rng)
         self._fading.reset(p_los.shape, self.rng)
         rsrp, rx_mw = self._received(base_db, dist_db)
+        self._rsrp_dbm, self._rx_mw = rsrp, rx_mw  # reset_uavs reuses the unmoved rows
         self.serving = self._best_nodes(rx_mw, np.zeros(self.num_nodes, dtype=np.int64), rsrp)
         self.counters = RadioCounters.zeros(self.num_uavs, self.num_nodes)
         self._outage_left_s = np.zeros(self.num_uavs)
@@ -213,6 +216,7 @@ class ITNTN:
                 self._fading.advance(RicianFading.to_complex(normals))
             rsrp, rx_mw = self._received(base_db, dist_db)
         self._prev_pos_m = pos.copy()  # never alias the caller's (possibly in-place updated) array
+        self._rsrp_dbm, self._rx_mw = rsrp, rx_mw
 
         old = self.serving
         target, handover, refused = self._associate(req, rx_mw)
@@ -260,12 +264,20 @@ class ITNTN:
         if idx.size and (idx[0] < 0 or idx[-1] >= self.num_uavs):
             raise ValueError(f"reset_uavs: idx must be in [0, {self.num_uavs}), got {idx.tolist()}")
         pos = self._check_positions(pos_m)
-        p_los, base_db, dist_db = self._geometry(pos)
-        self._los.reset_rows(idx, p_los[idx], self.rng)
-        self._fading.reset_rows(idx, self.rng)
-        rsrp, rx_mw = self._received(base_db, dist_db)
         others = np.ones(self.num_uavs, dtype=bool)
         others[idx] = False
+        if self._rx_mw is not None and np.array_equal(pos[others], self._prev_pos_m[others]):
+            # the others did not move: only the k respawned rows are recomputed (O(k N), not O(M N))
+            p_los, base_db, dist_db = self._geometry(pos[idx])
+            self._los.reset_rows(idx, p_los, self.rng)
+            self._fading.reset_rows(idx, self.rng)
+            rsrp, rx_mw = self._rsrp_dbm.copy(), self._rx_mw.copy()
+            rsrp[idx], rx_mw[idx] = self._received(base_db, dist_db, rows=idx)
+        else:
+            p_los, base_db, dist_db = self._geometry(pos)
+            self._los.reset_rows(idx, p_los[idx], self.rng)
+            self._fading.reset_rows(idx, self.rng)
+            rsrp, rx_mw = self._received(base_db, dist_db)
         load_others = np.bincount(self.serving[others], minlength=self.num_nodes)
         self.serving = self.serving.copy()
         self.serving[idx] = self._best_nodes(rx_mw[idx], load_others, rsrp[idx])
@@ -273,6 +285,7 @@ class ITNTN:
         self._outage_left_s[idx] = 0.0
         self._outage_frac[idx] = 0.0
         self._prev_pos_m = pos.copy()
+        self._rsrp_dbm, self._rx_mw = rsrp, rx_mw
         handover, refused = self.last.handover.copy(), self.last.refused.copy()
         handover[idx] = False
         refused[idx] = False
@@ -391,13 +404,14 @@ class ITNTN:
             f.rho, f.innovation, f.los_amplitude, f.los_scatter, rsrp, rx_mw)
         return rsrp, rx_mw
 
-    def _received(self, base_db: np.ndarray, dist_db: np.ndarray):
-        """Large-scale received power [dBm] (current LoS states) and faded power [mW], ``(M, N)``."""
-        los = self._los.los
+    def _received(self, base_db: np.ndarray, dist_db: np.ndarray, rows: np.ndarray | None = None):
+        """Large-scale received power [dBm] (current LoS states) and faded power [mW], ``(M, N)``
+        (``(k, N)`` for the UAVs ``rows``, whose geometry ``base_db`` / ``dist_db`` holds)."""
+        los = self._los.los if rows is None else self._los.los[rows]
         rsrp = base_db - np.where(los, self._eta_los, self._eta_nlos) * dist_db
         rx_mw = np.exp(rsrp * _DB_TO_NEPER)
         if self._fading_on:
-            rx_mw *= self._fading.power(los)
+            rx_mw *= self._fading.power(los, rows)
         return rsrp, rx_mw
 
     def _sinr(self, rx_mw: np.ndarray, load: np.ndarray | None) -> np.ndarray:

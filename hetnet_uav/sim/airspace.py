@@ -137,6 +137,25 @@ class Airspace:
             return ok
         return self._spaced_dense(pts, avoid)
 
+    def _avoid_grid(self, avoid: np.ndarray, k: int):
+        """Cell list of ``avoid`` for :meth:`_spaced_split` when the dense check would be large
+        (None: check densely; also for a non-finite row, which the dense rule handles)."""
+        if avoid.shape[0] * (4 * k + 8) <= _DENSE_MAX_PAIRS or not np.isfinite(avoid).all():
+            return None
+        from .kernels import spacing_grid
+
+        return spacing_grid(np.ascontiguousarray(avoid, dtype=np.float64), self.d_safe_m)
+
+    def _spaced_split(self, pts: np.ndarray, avoid: np.ndarray, grid, placed: np.ndarray) -> np.ndarray:
+        """``_spaced(pts, avoid ∪ placed)`` with ``avoid``'s cell list ``grid`` prebuilt (or None)."""
+        if grid is None:
+            return self._spaced(pts, np.concatenate([avoid, placed]))
+        from .kernels import spaced_from
+
+        ok = self._spaced(pts, placed)  # the few placed this call, and the earlier candidates
+        spaced_from(np.ascontiguousarray(pts, dtype=np.float64), *grid, self.d_safe_m, False, ok)
+        return ok
+
     def _spaced_dense(self, pts: np.ndarray, avoid: np.ndarray) -> np.ndarray:
         """:meth:`_spaced` by dense distance matrices (the reference; faster for few points)."""
         ok = np.ones(pts.shape[0], dtype=bool)
@@ -156,13 +175,16 @@ class Airspace:
         avoid_p = np.zeros((0, 3)) if avoid_pos_m is None else np.asarray(avoid_pos_m, float).reshape(-1, 3)
         avoid_t = np.zeros((0, 3)) if avoid_target_m is None else np.asarray(avoid_target_m, float).reshape(-1, 3)
         spawns, targets = np.zeros((0, 3)), np.zeros((0, 3))
+        # many UAVs already flying: their cell lists are built once per call, not once per round
+        grid_p, grid_t = self._avoid_grid(avoid_p, k), self._avoid_grid(avoid_t, k)
         stalled = 0
         for _ in range(_MAX_ROUNDS):
             need = k - spawns.shape[0]
             if need <= 0 or stalled >= _MAX_STALLED_ROUNDS:
                 break
             s, t = self._candidates(rng, 4 * need + 8)
-            ok = self._spaced(s, np.concatenate([avoid_p, spawns])) & self._spaced(t, np.concatenate([avoid_t, targets]))
+            ok = (self._spaced_split(s, avoid_p, grid_p, spawns)
+                  & self._spaced_split(t, avoid_t, grid_t, targets))
             # survivors are spaced from every earlier candidate, hence from each other; a
             # candidate rejected only because of an earlier rejected one is retried next round
             stalled = 0 if ok.any() else stalled + 1

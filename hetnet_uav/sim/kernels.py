@@ -369,6 +369,62 @@ def knn_grid(pos, k, nb_idx, nb_dist):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def knn_update(pos, moved, nb_idx, nb_dist):  # pragma: no cover - compiled
+    """Bring the K-nearest lists ``nb_idx`` / ``nb_dist (M, K)`` of :func:`knn_grid` up to
+    date after the UAVs ``moved (k,)`` (and only they) changed position, in place.
+
+    A row that listed a moved UAV, and every moved row, is searched again over all UAVs
+    (O(M) each); any other row's K nearest are its old K nearest plus the moved UAVs at
+    their new positions (its old list holds the K nearest of the unmoved UAVs), so only
+    those k candidates are offered. Same result as a new search: O(M k) instead of O(M).
+    """
+    m, k = nb_idx.shape
+    if k == 0:
+        return
+    is_moved = np.zeros(m, dtype=np.bool_)
+    for q in range(moved.shape[0]):
+        is_moved[moved[q]] = True
+    bi = np.empty(k, dtype=np.int64)
+    bd = np.empty(k)
+    last = k - 1
+    for i in range(m):
+        again = is_moved[i]
+        for q in range(k):
+            j = nb_idx[i, q]
+            bi[q] = j
+            bd[q] = nb_dist[i, q]
+            if j >= 0 and is_moved[j]:
+                again = True
+        if again:  # search all UAVs, ascending index (the brute-force order)
+            for q in range(k):
+                bi[q] = -1
+                bd[q] = np.inf
+            cand_n = m
+        else:
+            cand_n = moved.shape[0]
+        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+        for c in range(cand_n):
+            j = c if again else moved[c]
+            if j == i:
+                continue
+            dx = pos[j, 0] - px
+            dy = pos[j, 1] - py
+            dz = pos[j, 2] - pz
+            dd = math.sqrt((dx * dx + dz * dz) + dy * dy)  # einsum's order, as in knn_grid
+            if dd < bd[last] or (dd == bd[last] and j < bi[last]):  # False for NaN
+                q = last
+                while q > 0 and (dd < bd[q - 1] or (dd == bd[q - 1] and j < bi[q - 1])):
+                    bd[q] = bd[q - 1]
+                    bi[q] = bi[q - 1]
+                    q -= 1
+                bd[q] = dd
+                bi[q] = j
+        for q in range(k):
+            nb_idx[i, q] = bi[q]
+            nb_dist[i, q] = bd[q]
+
+
+@njit(cache=True)
 def separation_grid(pos, d_safe, flags, pairs):  # pragma: no cover - compiled
     """All pairs ``i < j`` closer than ``d_safe`` over a cell list of edge >= d_safe (a
     pair lies in adjacent cells). Sets ``flags[:, 0]``, writes the first ``len(pairs)`` pairs
@@ -421,6 +477,47 @@ def separation_grid(pos, d_safe, flags, pairs):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def spacing_grid(ref, d_safe):  # pragma: no cover - compiled
+    """Cell list of ``ref (n, 3)`` for :func:`spaced_from`: ``(lo, h, dims, start, order, sorted ref)``."""
+    lo, h, dims, start, order, _ = grid_build(ref, d_safe * (1.0 + 1e-9), 2 * ref.shape[0] + 64)
+    return lo, h, dims, start, order, sorted_positions(ref, order)
+
+
+@njit(cache=True)
+def spaced_from(pts, lo, h, dims, start, order, sp, d_safe, earlier_only, ok):  # pragma: no cover - compiled
+    """Clear ``ok[i]`` where point i lies closer than ``d_safe`` to a point of the cell list
+    (:func:`spacing_grid`); with ``earlier_only`` the list is of ``pts`` itself and only
+    points ``j < i`` count. Distances in the summation order of ``np.linalg.norm`` (another
+    set) or of ``einsum`` (``pts`` itself), as in ``Airspace._spaced_dense``."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for i in range(pts.shape[0]):
+        if not ok[i]:
+            continue
+        fx = math.floor((pts[i, 0] - lo[0]) / h)
+        fy = math.floor((pts[i, 1] - lo[1]) / h)
+        fz = math.floor((pts[i, 2] - lo[2]) / h)
+        if not (-2.0 < fx < nx + 1.0 and -2.0 < fy < ny + 1.0 and -2.0 < fz < nz + 1.0):
+            continue  # far outside the grid (or NaN): no point within d_safe
+        ix, iy, iz = int(fx), int(fy), int(fz)
+        z0, z1 = max(iz - 1, 0), min(iz + 1, nz - 1) + 1
+        if z0 >= z1:
+            continue
+        for x in range(max(ix - 1, 0), min(ix + 1, nx - 1) + 1):
+            for y in range(max(iy - 1, 0), min(iy + 1, ny - 1) + 1):
+                col = (x * ny + y) * nz
+                for s in range(start[col + z0], start[col + z1]):  # one run of order per column
+                    if earlier_only and order[s] >= i:
+                        continue
+                    dx = pts[i, 0] - sp[s, 0]
+                    dy = pts[i, 1] - sp[s, 1]
+                    dz = pts[i, 2] - sp[s, 2]
+                    d2 = (dx * dx + dz * dz) + dy * dy if earlier_only else dx * dx + dy * dy + dz * dz
+                    if not (math.sqrt(d2) >= d_safe):
+                        ok[i] = False
+                        break
+
+
+@njit(cache=True)
 def spaced_grid(pts, avoid, d_safe, ok):  # pragma: no cover - compiled
     """``ok[i]``: point i keeps ``d_safe`` from every row of ``avoid`` and from every earlier
     point ``j < i`` of ``pts`` (the rule of ``Airspace._spaced``), over cell lists of edge >=
@@ -428,46 +525,17 @@ def spaced_grid(pts, avoid, d_safe, ok):  # pragma: no cover - compiled
     n = pts.shape[0]
     for i in range(n):
         ok[i] = True
-    na = avoid.shape[0]
-    for a in range(na):
+    for a in range(avoid.shape[0]):
         if not (math.isfinite(avoid[a, 0]) and math.isfinite(avoid[a, 1]) and math.isfinite(avoid[a, 2])):
             for i in range(n):
                 ok[i] = False
             return
-    for pass_ in range(2):
-        ref = avoid if pass_ == 0 else pts
-        if ref.shape[0] == 0:
-            continue
-        lo, h, dims, start, order, _ = grid_build(ref, d_safe * (1.0 + 1e-9), 2 * ref.shape[0] + 64)
-        sp = sorted_positions(ref, order)
-        nx, ny, nz = dims[0], dims[1], dims[2]
-        for i in range(n):
-            if not ok[i]:
-                continue
-            fx = math.floor((pts[i, 0] - lo[0]) / h)
-            fy = math.floor((pts[i, 1] - lo[1]) / h)
-            fz = math.floor((pts[i, 2] - lo[2]) / h)
-            if not (-2.0 < fx < nx + 1.0 and -2.0 < fy < ny + 1.0 and -2.0 < fz < nz + 1.0):
-                continue  # far outside the grid: no point within d_safe
-            ix, iy, iz = int(fx), int(fy), int(fz)
-            z0, z1 = max(iz - 1, 0), min(iz + 1, nz - 1) + 1
-            if z0 >= z1:
-                continue
-            for x in range(max(ix - 1, 0), min(ix + 1, nx - 1) + 1):
-                for y in range(max(iy - 1, 0), min(iy + 1, ny - 1) + 1):
-                    col = (x * ny + y) * nz
-                    for s in range(start[col + z0], start[col + z1]):  # one run of order per column
-                        j = order[s]
-                        if pass_ == 1 and j >= i:
-                            continue
-                        dx = pts[i, 0] - sp[s, 0]
-                        dy = pts[i, 1] - sp[s, 1]
-                        dz = pts[i, 2] - sp[s, 2]
-                        # the summation orders of np.linalg.norm (avoid) and einsum (pts)
-                        d2 = dx * dx + dy * dy + dz * dz if pass_ == 0 else (dx * dx + dz * dz) + dy * dy
-                        if not (math.sqrt(d2) >= d_safe):
-                            ok[i] = False
-                            break
+    if avoid.shape[0]:
+        lo, h, dims, start, order, sp = spacing_grid(avoid, d_safe)
+        spaced_from(pts, lo, h, dims, start, order, sp, d_safe, False, ok)
+    if n:
+        lo, h, dims, start, order, sp = spacing_grid(pts, d_safe)
+        spaced_from(pts, lo, h, dims, start, order, sp, d_safe, True, ok)
 
 
 @njit(cache=True)
