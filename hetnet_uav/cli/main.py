@@ -377,7 +377,7 @@ def _cmd_bench(argv: List[str]) -> int:
     parser.add_argument("--profile", default=None, help="learn: training budget profile (smoke, quick, paper)")
     parser.add_argument("--seeds", type=int, nargs="+", default=None, help="learn: training seeds")
     parser.add_argument("--out", default=None, help="learn: keep the run directories here (default: a temporary one)")
-    parser.add_argument("--scenarios", nargs="+", default=None, help="references: scenario options (default, sparse)")
+    parser.add_argument("--scenarios", nargs="+", default=None, help="references, env, sim: scenario options (default, sparse)")
     args = parser.parse_args(argv)
     try:
         module = importlib.import_module(BENCH_MODULES[args.layer])
@@ -404,7 +404,9 @@ def _cmd_bench(argv: List[str]) -> int:
             records = module.run(**kwargs)
     except Exception as exc:  # noqa: BLE001
         return _report(exc, f"bench {args.layer}")
-    _print_records(records)
+    from hetnet_uav.bench_targets import annotate
+
+    _print_records(annotate(records))
     _err(f"uav-hier bench {args.layer}: {len(records)} records in {beat.elapsed_s():.0f} s (nothing written to disk"
          f"{'; --json: the last stdout line' if args.json else ''})")
     if args.json:
@@ -418,13 +420,17 @@ def _print_records(records: list[dict]) -> None:
         from rich.table import Table
 
         table = Table(title="uav-hier bench")
-        for col in ("bench", "backend", "num_uavs", "value", "unit"):
+        with_target = any("target" in r for r in records)
+        for col in ("bench", "backend", "num_uavs", "value", "unit") + (("target",) if with_target else ()):
             table.add_column(col, justify="right" if col in ("num_uavs", "value") else "left")
         for r in records:
             v = r.get("value")
-            table.add_row(str(r.get("bench")), str(r.get("backend")), str(r.get("num_uavs")),
-                          (f"{v:.3g}" if abs(v) < 10 else f"{v:,.1f}") if isinstance(v, (int, float)) else str(v), str(r.get("unit")))
-        Console(stderr=False, width=max(110, max((len(str(r.get("bench"))) for r in records), default=0) + 70)).print(table)
+            row = [str(r.get("bench")), str(r.get("backend")), str(r.get("num_uavs")),
+                   (f"{v:.3g}" if abs(v) < 10 else f"{v:,.1f}") if isinstance(v, (int, float)) else str(v),
+                   str(r.get("unit"))]
+            table.add_row(*row, *((str(r.get("target", "")),) if with_target else ()))
+        Console(stderr=False, width=max(110, max((len(str(r.get("bench"))) for r in records), default=0) + 70
+                                        + (40 if with_target else 0))).print(table)
     except ImportError:  # pragma: no cover
         for r in records:
             print(r)

@@ -109,8 +109,13 @@ def _rec(bench: str, backend: str, m: int, value: float, unit: str) -> dict:
     return {"bench": bench, "backend": backend, "num_uavs": m, "value": float(value), "unit": unit}
 
 
-def run(num_uavs=(30,), quick: bool = False, server_latency_s: float = 0.6, **options) -> list[dict]:
-    """Records ``{"bench", "backend", "num_uavs", "value", "unit"}`` (see module doc)."""
+def run(num_uavs=(30,), quick: bool = False, server_latency_s: float = 0.6, sim_speed_max_uavs: int = 100,
+        **options) -> list[dict]:
+    """Records ``{"bench", "backend", "num_uavs", "value", "unit"}`` (see module doc).
+
+    :param sim_speed_max_uavs: ``sim_speed`` runs only up to this M (above it, M requests
+        per simulated second to the in-process test server measure the server, not the wrapper).
+    """
     sizes = [num_uavs] if isinstance(num_uavs, int) else list(num_uavs)
     steps = 200 if quick else 600
     sim_s = 3.0 if quick else 10.0
@@ -121,6 +126,8 @@ def run(num_uavs=(30,), quick: bool = False, server_latency_s: float = 0.6, **op
             out.append(_rec(f"cognition_overhead_{trig}", "rule", m, r["percent"], "% of env step"))
             out.append(_rec(f"cognition_us_per_step_{trig}", "rule", m, r["cog_us_per_step"], "us/step"))
             out.append(_rec(f"env_us_per_step_{trig}", "rule", m, r["env_us_per_step"], "us/step"))
+        if m > sim_speed_max_uavs:
+            continue
         s = sim_speed(m, sim_s, server_latency_s)
         out.append(_rec("sim_speed", "openai", m, s["sim_s_per_wall_s"],
                         f"sim s / wall s (server latency {server_latency_s} s)"))

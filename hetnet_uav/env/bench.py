@@ -7,7 +7,13 @@
 - ``env_step_cpu``: the same per CPU second of this process (robust to other load);
 - ``env_step_sim_us`` / ``env_step_radio_us`` / ``env_step_env_us``: where the time of one
   vector step goes (swarm step + respawn, radio step + reset_uavs, the rest: override,
-  observations, rewards, metrics), in microseconds per vector step.
+  observations, rewards, metrics), in microseconds per vector step;
+- ``env_peak_rss_mb``: the process's peak resident set size after this M [MB]
+  (``getrusage``; a peak, so with M ascending it is the figure of the largest M so far).
+
+``scenarios`` (``--scenarios``) runs every M in each ``scenario=`` option (the backend
+column then reads ``dyn, <scenario>``): the congested corridor holds at most ~8,000 UAVs at
+d_safe = 5 m, so M = 10,000 needs ``sparse``.
 
 ``profile=True`` additionally prints a pyinstrument profile of the largest M.
 """
@@ -50,11 +56,27 @@ def _make_env(num_uavs: int, num_tbs: int, backend: str, overrides=()):
 
 
 def run(num_uavs=(5, 10, 20, 30), quick: bool = False, num_tbs: int = 4, backend: str = "dyn",
-        steps: int | None = None, profile: bool = False, overrides=(), **_ignored) -> list[dict]:
+        steps: int | None = None, profile: bool = False, overrides=(), scenarios=None, **_ignored) -> list[dict]:
     """Time ``steps`` vector steps for every M in ``num_uavs`` (quick: fewer steps).
 
     :param num_tbs: B. :param backend: physics backend. :param overrides: extra config overrides.
+    :param scenarios: ``scenario=`` options to run (None: the default scenario only).
     """
+    if isinstance(num_uavs, int):
+        num_uavs = (num_uavs,)
+    records = []
+    for sc in (scenarios or (None,)):
+        label = backend if sc is None else f"{backend}, {sc}"
+        extra = tuple(overrides) + (() if sc is None else (f"scenario={sc}",))
+        records += _run_scenario(num_uavs, quick, num_tbs, backend, steps, extra, label)
+    if profile:
+        _profile(int(max(num_uavs)), num_tbs, backend, steps or (200 if quick else 2000), overrides)
+    return records
+
+
+def _run_scenario(num_uavs, quick, num_tbs, backend, steps, overrides, label) -> list[dict]:
+    from hetnet_uav.bench_targets import peak_rss_mb
+
     n_steps = steps or (200 if quick else 2000)
     records = []
     for m in num_uavs:
@@ -80,7 +102,7 @@ def run(num_uavs=(5, 10, 20, 30), quick: bool = False, num_tbs: int = 4, backend
         env.swarm, env.network = sim._obj, net._obj
         per_step_us = 1e6 * wall_split / n_split
         sim_us, radio_us = 1e6 * sim.seconds / n_split, 1e6 * net.seconds / n_split
-        base = {"backend": backend, "num_uavs": int(m)}
+        base = {"backend": label, "num_uavs": int(m)}
         records += [
             {"bench": "env_step", **base, "value": n_steps * int(m) / wall, "unit": "UAV-steps/s"},
             {"bench": "env_step_cpu", **base, "value": n_steps * int(m) / max(cpu, 1e-9), "unit": "UAV-steps/CPU-s"},
@@ -89,8 +111,7 @@ def run(num_uavs=(5, 10, 20, 30), quick: bool = False, num_tbs: int = 4, backend
             {"bench": "env_step_env_us", **base, "value": per_step_us - sim_us - radio_us, "unit": "us/vector-step"},
         ]
         env.close()
-    if profile:
-        _profile(int(max(num_uavs)), num_tbs, backend, n_steps, overrides)
+        records.append({"bench": "env_peak_rss_mb", **base, "value": peak_rss_mb(), "unit": "MB (process peak)"})
     return records
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 _MAX_ROUNDS = 200
 _MAX_STALLED_ROUNDS = 10  # rounds in a row that place nothing: give up
-_DENSE_MAX_PAIRS = 2_000  # above this many candidate pairs the spacing check uses cell lists
+_DENSE_MAX_PAIRS = 256  # above this many candidate pairs the spacing check uses cell lists
 
 
 class Airspace:

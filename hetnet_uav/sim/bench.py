@@ -72,7 +72,7 @@ def _breakdown(sw, n: int) -> dict:
 
 
 def run(num_uavs=(5, 10, 20, 30), quick: bool = False, backends=("dyn", "pybullet"), seconds: float | None = None,
-        breakdown: bool = True, seed: int = 0, **_ignored) -> list[dict]:
+        breakdown: bool = True, seed: int = 0, scenarios=None, **_ignored) -> list[dict]:
     """Benchmark records ``{"bench", "backend", "num_uavs", "value", "unit"}``.
 
     :param num_uavs: swarm sizes M
@@ -80,6 +80,8 @@ def run(num_uavs=(5, 10, 20, 30), quick: bool = False, backends=("dyn", "pybulle
     :param backends: physics backends to time (``dyn``, ``pybullet``, ``gpd``)
     :param seconds: timing window per (backend, M), overrides ``quick``
     :param breakdown: also report the dyn step's stages (us/step)
+    :param scenarios: ``scenario=`` options (None: the default); the backend column then reads
+        ``<backend>, <scenario>`` (M = 10,000 does not fit the congested corridor: ``sparse``)
     """
     if isinstance(num_uavs, int):
         num_uavs = (num_uavs,)
@@ -92,13 +94,29 @@ def run(num_uavs=(5, 10, 20, 30), quick: bool = False, backends=("dyn", "pybulle
         raise ValueError(f"backends: unknown {unknown}; allowed: {', '.join(BACKENDS)}")
     window = float(seconds) if seconds is not None else (0.3 if quick else 2.0)
     records: list[dict] = []
+    for sc in (scenarios or (None,)):
+        over = () if sc is None else (f"scenario={sc}",)
+        for r in _run_backends(num_uavs, backends, window, quick, breakdown, seed, over):
+            if sc is not None:
+                r["backend"] = f"{r['backend']}, {sc}"
+            records.append(r)
+    return records
+
+
+def _run_backends(num_uavs, backends, window, quick, breakdown, seed, overrides) -> list[dict]:
+    from hetnet_uav.bench_targets import peak_rss_mb
+
+    records: list[dict] = []
     for backend in backends:
         for m in num_uavs:
             try:
-                sw = _swarm(backend, int(m))
+                sw = _swarm(backend, int(m), overrides)
             except (ImportError, RuntimeError, ValueError) as exc:  # optional backend missing: a note, no record
                 from hetnet_uav.config import one_line_error
 
+                if "could not place" in str(exc):  # this M does not fit the scenario's airspace
+                    print(f"bench sim: skipping M = {m}: {one_line_error(exc)}", file=sys.stderr)
+                    continue
                 print(f"bench sim: skipping backend {backend!r}: {one_line_error(exc)}", file=sys.stderr)
                 break
             try:
@@ -114,6 +132,8 @@ def run(num_uavs=(5, 10, 20, 30), quick: bool = False, backends=("dyn", "pybulle
                                         "value": us, "unit": "CPU-us/step"})
             finally:
                 sw.close()
+            records.append({"bench": "sim_peak_rss_mb", "backend": backend, "num_uavs": int(m),
+                            "value": peak_rss_mb(), "unit": "MB (process peak)"})
     return records
 
 
