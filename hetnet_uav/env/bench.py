@@ -12,7 +12,7 @@
   (``getrusage``; a peak, so with M ascending it is the figure of the largest M so far).
 
 ``scenarios`` (``--scenarios``) runs every M in each ``scenario=`` option (the backend
-column then reads ``dyn, <scenario>``): the congested corridor holds at most ~8,000 UAVs at
+column then reads ``dyn, <scenario>``): the congested corridor takes about 5,800 UAVs at
 d_safe = 5 m, so M = 10,000 needs ``sparse``.
 
 ``profile=True`` additionally prints a pyinstrument profile of the largest M.

@@ -18,6 +18,10 @@ from gymnasium import spaces
 from .actions import HybridActionCodec
 from .haps import DIRECTIVE_NAMES, HapsDirectives, meta_observation
 from .kernels import nearest_neighbours_compiled
+from .metrics import EpisodeAccumulator, crash_cause_codes
+from .observation import ObservationBuilder, ObservationInputs, nearest_neighbours
+from .reward import CRASH_CAUSES, RewardModel, check_simplex, scalarize
+from .zones import ZoneMap
 
 try:
     from hetnet_uav.sim.kernels import knn_update
@@ -27,10 +31,6 @@ except ImportError:  # pragma: no cover - no numba
 # respawns of more slots than this in one step: a new grid search is cheaper than the update
 # (measured: at M = 3,000 the update of 32 moved slots costs about half a new search)
 _KNN_UPDATE_MAX_MOVED = 32
-from .metrics import EpisodeAccumulator, crash_cause_codes
-from .observation import ObservationBuilder, ObservationInputs, nearest_neighbours
-from .reward import CRASH_CAUSES, RewardModel, check_simplex, scalarize
-from .zones import ZoneMap
 
 
 class SwarmEnv:

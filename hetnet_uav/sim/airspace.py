@@ -192,6 +192,7 @@ class Airspace:
             targets = np.concatenate([targets, t[ok][:need]])
         if spawns.shape[0] < k:
             raise RuntimeError(f"could not place {k} missions with d_safe={self.d_safe_m} m spacing in the "
-                               f"{self.layout} layout (placed {spawns.shape[0]}); the airspace is too crowded")
+                               f"{self.layout} layout (placed {spawns.shape[0]}); the airspace is too crowded "
+                               "(a wider scenario.corridor_width_m or scenario=sparse holds more)")
         return spawns, targets
 
