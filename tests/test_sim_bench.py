@@ -41,3 +41,12 @@ def test_targets_say_met_or_missed_beside_the_figure():
     assert same[1]["target"] == ">= 250k (M = 300 here): MISSED"
     alone = annotate([_rec("env_step_cpu", 3000, 240e3, "dyn, sparse")], targets)
     assert alone[0]["target"] == ">= 101k (M = 300 in the issue): met"
+
+
+def test_env_bench_reports_speed_split_and_peak_rss():
+    from hetnet_uav.env.bench import run as env_run
+
+    recs = env_run(num_uavs=(3,), steps=4)
+    assert [r["bench"] for r in recs] == ["env_step", "env_step_cpu", "env_step_sim_us", "env_step_radio_us",
+                                          "env_step_env_us", "env_peak_rss_mb"]
+    assert recs[-1]["value"] > 0 and recs[-1]["unit"].startswith("MB")
