@@ -23,6 +23,15 @@ from .observation import ObservationBuilder, ObservationInputs, nearest_neighbou
 from .reward import CRASH_CAUSES, RewardModel, check_simplex, scalarize
 from .zones import ZoneMap
 
+try:
+    from hetnet_uav.sim.kernels import knn_update
+except ImportError:  # pragma: no cover - no numba
+    knn_update = None
+
+# respawns of more slots than this in one step: a new grid search is cheaper than the update
+# (measured: at M = 3,000 the update of 32 moved slots costs about half a new search)
+_KNN_UPDATE_MAX_MOVED = 32
+
 
 class SwarmEnv:
     """M UAVs, each with a hybrid action and a vector reward; the HAPS level on top.
@@ -93,6 +102,7 @@ class SwarmEnv:
         self._override_on = False
         self._zone = np.zeros(self.num_uavs, dtype=np.int64)
         self._last_sim = None
+        self._nb_pos = self._nb = None  # neighbour search cache (see _neighbours)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -154,10 +164,40 @@ class SwarmEnv:
         """Positions handed to the radio, clipped into the airspace (a crashed UAV may be outside)."""
         return np.clip(self.swarm.pos_m, 0.0, self.airspace_size_m)
 
-    def _observe(self, radio_pos=None) -> np.ndarray:
+    def _neighbours(self, moved: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The ``max(K, 1)`` nearest neighbours ``(idx, dist_m, in_range)`` of the current
+        positions, searched once per state: the proximity penalty, the observation and
+        :meth:`snapshot` share them (recomputed when the positions changed).
+
+        :param moved: slots that alone moved since the last search (the respawned ones): a
+            few are updated in O(M) each (``knn_update``) instead of a new O(M) grid search.
+        """
+        pos = np.asarray(self.swarm.pos_m, dtype=np.float64)
+        if self._nb_pos is not None and np.array_equal(pos, self._nb_pos):
+            return self._nb
+        if (moved is not None and self._nb_pos is not None and knn_update is not None
+                and 0 < moved.size <= min(_KNN_UPDATE_MAX_MOVED, self.num_uavs // 16)):
+            still = np.ones(self.num_uavs, dtype=bool)
+            still[moved] = False
+            if np.array_equal(pos[still], self._nb_pos[still]):
+                idx, dist = self._nb[0].copy(), self._nb[1].copy()
+                knn_update(pos, np.asarray(moved, dtype=np.int64), idx, dist)
+                self._nb, self._nb_pos = (idx, dist, dist <= self.obs_builder.range_m), pos.copy()
+                return self._nb
+        self._nb = nearest_neighbours_compiled(pos, max(1, self.obs_builder.k), self.obs_builder.range_m)
+        self._nb_pos = pos.copy()
+        return self._nb
+
+    def _observe(self, radio_pos=None, moved=None) -> np.ndarray:
+        """Observations of the current state; ``moved``: only these slots moved since the
+        last call (respawns), so only their zones are looked up again."""
         sw, ln = self.swarm, self._link
         pos = np.asarray(sw.pos_m)
-        self._zone = self.zones.zone_of(self._radio_pos() if radio_pos is None else radio_pos)
+        if moved is not None and self._zone.shape == (self.num_uavs,):
+            self._zone = self._zone.copy()  # the old array may sit in a caller's snapshot
+            self._zone[moved] = self.zones.zone_of(np.clip(pos[moved], 0.0, self.airspace_size_m))
+        else:
+            self._zone = self.zones.zone_of(self._radio_pos() if radio_pos is None else radio_pos)
         x = ObservationInputs(
             pos_m=pos, vel_mps=np.asarray(sw.vel_mps), target_m=np.asarray(sw.target_m),
             serving=np.asarray(ln.serving), wr_mbps=np.asarray(ln.wr_mbps), sinr_db=np.asarray(ln.sinr_db),
@@ -165,7 +205,7 @@ class SwarmEnv:
             directive=self.haps.directives[self._zone], quat_xyzw=np.asarray(sw.quat_xyzw),
             rates_rps=np.asarray(sw.rates_rps),
         )
-        return self.obs_builder.build(x)
+        return self.obs_builder.build(x, self._neighbours() if "neighbours" in self.obs_builder.slices else None)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Advance every UAV one control step ``dt_s``.
@@ -198,9 +238,7 @@ class SwarmEnv:
         wr = np.asarray(link.wr_mbps, dtype=np.float64)
         prox = None
         if self.reward_model.proximity_penalty and self.num_uavs > 1:
-            reach = self.reward_model.proximity_range_factor * self._d_safe_m
-            _, nb_dist, _ = nearest_neighbours_compiled(np.asarray(self.swarm.pos_m, dtype=np.float64), 1, reach)
-            prox = self.reward_model.proximity(nb_dist[:, 0], self._d_safe_m)
+            prox = self.reward_model.proximity(self._neighbours()[1][:, 0], self._d_safe_m)
         r_vec = self.reward_model.vector(r_tran, wr, crash, prox)
         scalar = scalarize(r_vec, alpha)
         handover = np.asarray(link.handover, dtype=bool)
@@ -234,7 +272,8 @@ class SwarmEnv:
             if out is not None:
                 self._link = out
             self.weights[idx] = self.reward_model.default_alpha
-            obs = self._observe()
+            self._neighbours(moved=idx)
+            obs = self._observe(moved=idx)
         return obs, r_vec, terminated, truncated, info
 
     def _apply_override(self) -> None:
@@ -282,9 +321,10 @@ class SwarmEnv:
         sw, ln = self.swarm, self._link
         pos = np.asarray(sw.pos_m, dtype=np.float64)
         tgt = np.asarray(sw.target_m, dtype=np.float64)
-        k = max(1, self.obs_builder.k)
-        knn = nearest_neighbours_compiled if self.obs_builder.use_numba else nearest_neighbours
-        nb_idx, nb_dist, nb_mask = knn(pos, k, self.obs_builder.range_m)  # same numbers, ~8x faster compiled
+        if self.obs_builder.use_numba:
+            nb_idx, nb_dist, nb_mask = (a.copy() for a in self._neighbours())  # the observation's search
+        else:
+            nb_idx, nb_dist, nb_mask = nearest_neighbours(pos, max(1, self.obs_builder.k), self.obs_builder.range_m)
         zone = self._zone if self._zone is not None else self.zone_of_uav()  # set by the last _observe
         return {
             "sim_time_s": self.sim_time_s, "step_count": self.step_count,

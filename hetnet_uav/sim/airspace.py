@@ -24,6 +24,7 @@ import numpy as np
 
 _MAX_ROUNDS = 200
 _MAX_STALLED_ROUNDS = 10  # rounds in a row that place nothing: give up
+_DENSE_MAX_PAIRS = 256  # above this many candidate pairs the spacing check uses cell lists
 
 
 class Airspace:
@@ -123,7 +124,40 @@ class Airspace:
         return spawn[ok], target[ok]
 
     def _spaced(self, pts: np.ndarray, avoid: np.ndarray) -> np.ndarray:
-        """``(n,) bool``: keeps ``d_safe`` from ``avoid`` and from every earlier point of ``pts``."""
+        """``(n,) bool``: keeps ``d_safe`` from ``avoid`` and from every earlier point of ``pts``.
+
+        Over cell lists (:func:`~hetnet_uav.sim.kernels.spaced_grid`) once the (n + len(avoid))
+        x n distance matrices would be large; same result as :meth:`_spaced_dense`."""
+        if pts.shape[0] * (pts.shape[0] + avoid.shape[0]) > _DENSE_MAX_PAIRS:
+            from .kernels import spaced_grid
+
+            ok = np.empty(pts.shape[0], dtype=bool)
+            spaced_grid(np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(avoid, dtype=np.float64),
+                        self.d_safe_m, ok)
+            return ok
+        return self._spaced_dense(pts, avoid)
+
+    def _avoid_grid(self, avoid: np.ndarray, k: int):
+        """Cell list of ``avoid`` for :meth:`_spaced_split` when the dense check would be large
+        (None: check densely; also for a non-finite row, which the dense rule handles)."""
+        if avoid.shape[0] * (4 * k + 8) <= _DENSE_MAX_PAIRS or not np.isfinite(avoid).all():
+            return None
+        from .kernels import spacing_grid
+
+        return spacing_grid(np.ascontiguousarray(avoid, dtype=np.float64), self.d_safe_m)
+
+    def _spaced_split(self, pts: np.ndarray, avoid: np.ndarray, grid, placed: np.ndarray) -> np.ndarray:
+        """``_spaced(pts, avoid ∪ placed)`` with ``avoid``'s cell list ``grid`` prebuilt (or None)."""
+        if grid is None:
+            return self._spaced(pts, np.concatenate([avoid, placed]))
+        from .kernels import spaced_from
+
+        ok = self._spaced(pts, placed)  # the few placed this call, and the earlier candidates
+        spaced_from(np.ascontiguousarray(pts, dtype=np.float64), *grid, self.d_safe_m, False, ok)
+        return ok
+
+    def _spaced_dense(self, pts: np.ndarray, avoid: np.ndarray) -> np.ndarray:
+        """:meth:`_spaced` by dense distance matrices (the reference; faster for few points)."""
         ok = np.ones(pts.shape[0], dtype=bool)
         if avoid.shape[0]:
             da = np.linalg.norm(pts[:, None, :] - avoid[None, :, :], axis=2)
@@ -141,13 +175,16 @@ class Airspace:
         avoid_p = np.zeros((0, 3)) if avoid_pos_m is None else np.asarray(avoid_pos_m, float).reshape(-1, 3)
         avoid_t = np.zeros((0, 3)) if avoid_target_m is None else np.asarray(avoid_target_m, float).reshape(-1, 3)
         spawns, targets = np.zeros((0, 3)), np.zeros((0, 3))
+        # many UAVs already flying: their cell lists are built once per call, not once per round
+        grid_p, grid_t = self._avoid_grid(avoid_p, k), self._avoid_grid(avoid_t, k)
         stalled = 0
         for _ in range(_MAX_ROUNDS):
             need = k - spawns.shape[0]
             if need <= 0 or stalled >= _MAX_STALLED_ROUNDS:
                 break
             s, t = self._candidates(rng, 4 * need + 8)
-            ok = self._spaced(s, np.concatenate([avoid_p, spawns])) & self._spaced(t, np.concatenate([avoid_t, targets]))
+            ok = (self._spaced_split(s, avoid_p, grid_p, spawns)
+                  & self._spaced_split(t, avoid_t, grid_t, targets))
             # survivors are spaced from every earlier candidate, hence from each other; a
             # candidate rejected only because of an earlier rejected one is retried next round
             stalled = 0 if ok.any() else stalled + 1
@@ -155,6 +192,7 @@ class Airspace:
             targets = np.concatenate([targets, t[ok][:need]])
         if spawns.shape[0] < k:
             raise RuntimeError(f"could not place {k} missions with d_safe={self.d_safe_m} m spacing in the "
-                               f"{self.layout} layout (placed {spawns.shape[0]}); the airspace is too crowded")
+                               f"{self.layout} layout (placed {spawns.shape[0]}); the airspace is too crowded "
+                               "(a wider scenario.corridor_width_m or scenario=sparse holds more)")
         return spawns, targets
 
