@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import tempfile
 import time
 import zipfile
 from pathlib import Path
@@ -33,9 +34,9 @@ def check_run_dir(run_dir: str | os.PathLike) -> Path:
     path = Path(run_dir)
     try:
         path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".write_test"
-        probe.write_text("ok")
-        probe.unlink()
+        # a unique probe: two jobs racing for one directory must not delete each other's
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".write_test."):
+            pass
     except OSError as exc:
         raise RunError(f"output directory {path} is not writable: {exc.strerror or exc}") from exc
     return path
