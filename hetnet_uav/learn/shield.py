@@ -89,12 +89,14 @@ class SeparationShield:
         present = feat[:, :, 6] > 0.5  # (n, K)
         r = feat[:, :, 0:3] * self.range_m  # (n, K, 3) neighbour relative to me
         v_nb = feat[:, :, 3:6] * self.v_scale + vel[:, None, :]  # (n, K, 3) neighbour's velocity
-        dv = v_nb[:, None, :, :] - self.vel_p[None, :, None, :]  # (n, P, K, 3)
-        rr = np.broadcast_to(r[:, None, :, :], dv.shape)
-        dv2 = np.einsum("npkd,npkd->npk", dv, dv)
-        t_star = np.clip(-np.einsum("npkd,npkd->npk", rr, dv) / np.maximum(dv2, 1e-12), 0.0, self.horizon_s)
-        closest = rr + dv * t_star[..., None]
-        d = np.sqrt(np.einsum("npkd,npkd->npk", closest, closest))
+        # dv = v_nb - v_p expanded into dot products: (n, K, P) matmuls, no (n, P, K, 3) arrays
+        vp = self.vel_p.T  # (3, P)
+        r_dv = np.einsum("nkd,nkd->nk", r, v_nb)[:, :, None] - r @ vp  # r . dv
+        dv2 = (np.einsum("nkd,nkd->nk", v_nb, v_nb)[:, :, None] - 2.0 * (v_nb @ vp)
+               + np.einsum("dp,dp->p", vp, vp)[None, None, :])
+        t_star = np.clip(-r_dv / np.maximum(dv2, 1e-12), 0.0, self.horizon_s)
+        d2 = np.einsum("nkd,nkd->nk", r, r)[:, :, None] + t_star * (2.0 * r_dv + t_star * dv2)
+        d = np.sqrt(np.maximum(d2, 0.0)).transpose(0, 2, 1)  # (n, P, K)
         return np.where(present[:, None, :], d, np.inf).min(axis=2)
 
     def inside_bounds(self, obs: np.ndarray) -> np.ndarray:
