@@ -18,6 +18,20 @@ INTEGRATE_BELOW_MPS = 1.0  # conditional integration of the velocity PI (see con
 
 
 @njit(cache=True, inline="always")
+def _insert_nearest(bd, bi, last, dd, j):
+    """Insert candidate ``j`` at distance ``dd`` into the sorted K-best lists ``bd`` / ``bi``
+    (ties to the lower index; a NaN distance never enters)."""
+    if dd < bd[last] or (dd == bd[last] and j < bi[last]):
+        q = last
+        while q > 0 and (dd < bd[q - 1] or (dd == bd[q - 1] and j < bi[q - 1])):
+            bd[q] = bd[q - 1]
+            bi[q] = bi[q - 1]
+            q -= 1
+        bd[q] = dd
+        bi[q] = j
+
+
+@njit(cache=True, inline="always")
 def _rotmat(qx, qy, qz, qw):  # pragma: no cover - compiled
     """Body -> world rotation matrix of a unit quaternion [x, y, z, w], row-major (9 floats)."""
     return (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw),
@@ -299,14 +313,7 @@ def _knn_scan(sp, order, s0, s1, i, px, py, pz, k, bi, bd):  # pragma: no cover 
         dy = sp[s, 1] - py
         dz = sp[s, 2] - pz
         dd = math.sqrt((dx * dx + dz * dz) + dy * dy)  # einsum's order: the numpy path's distances to the bit
-        if dd < bd[last] or (dd == bd[last] and j < bi[last]):
-            q = last
-            while q > 0 and (dd < bd[q - 1] or (dd == bd[q - 1] and j < bi[q - 1])):
-                bd[q] = bd[q - 1]
-                bi[q] = bi[q - 1]
-                q -= 1
-            bd[q] = dd
-            bi[q] = j
+        _insert_nearest(bd, bi, last, dd, j)
 
 
 @njit(cache=True)
@@ -411,14 +418,7 @@ def knn_update(pos, moved, nb_idx, nb_dist):  # pragma: no cover - compiled
             dy = pos[j, 1] - py
             dz = pos[j, 2] - pz
             dd = math.sqrt((dx * dx + dz * dz) + dy * dy)  # einsum's order, as in knn_grid
-            if dd < bd[last] or (dd == bd[last] and j < bi[last]):  # False for NaN
-                q = last
-                while q > 0 and (dd < bd[q - 1] or (dd == bd[q - 1] and j < bi[q - 1])):
-                    bd[q] = bd[q - 1]
-                    bi[q] = bi[q - 1]
-                    q -= 1
-                bd[q] = dd
-                bi[q] = j
+            _insert_nearest(bd, bi, last, dd, j)  # no-op for NaN
         for q in range(k):
             nb_idx[i, q] = bi[q]
             nb_dist[i, q] = bd[q]
