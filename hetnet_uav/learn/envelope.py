@@ -99,6 +99,57 @@ class MOReplayBuffer(ReplayBuffer):
         return MOReplayBufferSamples(*tuple(map(self.to_torch, data)))
 
 
+class MONStepReplayBuffer(MOReplayBuffer):
+    """:class:`MOReplayBuffer` with n-step returns on both the scalar reward and the reward vector.
+
+    SB3's ``NStepReplayBuffer`` logic per objective: the sums run up to the first done or
+    truncation (inclusive), ``discounts (B, 1)`` is gamma^(steps summed) for the bootstrap and
+    ``next_observations`` / ``dones`` are those of the last summed step. Storage is unchanged
+    (the sums are taken at sampling time).
+
+    :param n_steps: rewards summed per sample (1: the plain 1-step buffer).
+    :param gamma: gamma_d.
+    """
+
+    def __init__(self, *args, n_steps: int = 3, gamma: float = 0.99, **kwargs):
+        super().__init__(*args, **kwargs)
+        if self.optimize_memory_usage:
+            raise NotImplementedError("MONStepReplayBuffer does not support optimize_memory_usage=True")
+        if n_steps < 1:
+            raise ValueError(f"n_steps={n_steps} must be >= 1")
+        self.n_steps, self.gamma = int(n_steps), float(gamma)
+
+    def _get_samples(self, batch_inds: np.ndarray, env=None) -> MOReplayBufferSamples:  # type: ignore[override]
+        env_indices = np.random.randint(0, self.n_envs, size=batch_inds.shape)
+        # the newest row must not be continued into the oldest one (ring buffer): mark it truncated while sampling
+        last = self.pos - 1
+        saved = self.timeouts[last].copy()
+        self.timeouts[last] = np.logical_or(saved, np.logical_not(self.dones[last]))
+        steps = np.arange(self.n_steps)[None, :]
+        idx = (batch_inds[:, None] + steps) % self.buffer_size  # (B, n)
+        col = env_indices[:, None]
+        ended = np.logical_or(self.dones[idx, col], self.timeouts[idx, col])  # (B, n)
+        stop = np.where(ended.any(axis=1), ended.argmax(axis=1), self.n_steps - 1)  # last summed step
+        mask = (steps <= stop[:, None]).astype(np.float32)  # (B, n)
+        disc = (self.gamma ** steps).astype(np.float32) * mask
+        returns = (self._normalize_reward(self.rewards[idx, col], env) * disc).sum(axis=1, keepdims=True)
+        vec_returns = (self.reward_vectors[idx, col] * disc[:, :, None]).sum(axis=1)  # (B, K)
+        bootstrap = (self.gamma ** mask.sum(axis=1, keepdims=True)).astype(np.float32)
+        end = (batch_inds + stop) % self.buffer_size
+        dones = (self.dones[end, env_indices] * (1 - self.timeouts[end, env_indices]))[:, None].astype(np.float32)
+        self.timeouts[last] = saved
+        data = (
+            self._normalize_obs(self.observations[batch_inds, env_indices, :], env),
+            self.actions[batch_inds, env_indices, :],
+            self._normalize_obs(self.next_observations[end, env_indices, :], env),
+            dones,
+            returns,
+            vec_returns,
+            bootstrap,
+        )
+        return MOReplayBufferSamples(*tuple(map(self.to_torch, data)))
+
+
 # ----------------------------------------------------------------------------- networks
 class VectorQNetwork(BasePolicy):
     """``Q(s, w)``: MLP on ``[features(s), w]`` with output ``(B, |A|, K)``."""
@@ -131,6 +182,48 @@ class VectorQNetwork(BasePolicy):
         return data
 
 
+class FactoredVectorQNetwork(VectorQNetwork):
+    """``Q(s, w)[p * N + c] = V(s, w) + A_mot(s, w)[p] + A_tele(s, w)[c]``, each in ``R^K``.
+
+    The vector form of the DDQN :class:`~.ddqn.FactoredQNetwork`: R_tran depends on the motion
+    primitive p and WR on the node c, so one advantage per factor is learned from every
+    transition instead of one per (p, c) pair. The scalarization is linear, so
+    ``argmax_a w . Q(s, a, w)`` is the pair of per-factor argmaxes of ``w . A_mot`` and ``w . A_tele``.
+
+    :param action_factors: ``(P, N)`` with ``P * N == action_space.n``.
+    """
+
+    def __init__(self, *args, action_factors: tuple[int, int], **kwargs):
+        super().__init__(*args, **kwargs)
+        p, n = (int(v) for v in action_factors)
+        if p * n != self.n_actions:
+            raise ValueError(f"action_factors {p} x {n} != action_space.n = {self.n_actions}")
+        self.action_factors = (p, n)
+        trunk = create_mlp(self.features_dim + self.reward_dim, 0, self.net_arch, self.activation_fn)
+        last = self.net_arch[-1] if self.net_arch else self.features_dim + self.reward_dim
+        self.q_net = nn.Sequential(*trunk, nn.Linear(last, (1 + p + n) * self.reward_dim))
+
+    def heads(self, obs: th.Tensor, weights: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """``V (B, 1, K)``, centred ``A_mot (B, P, K)`` and ``A_tele (B, N, K)``."""
+        x = th.cat([self.extract_features(obs, self.features_extractor), weights], dim=1)
+        out = self.q_net(x).view(-1, 1 + sum(self.action_factors), self.reward_dim)
+        p, _ = self.action_factors
+        v, a_mot, a_tele = out[:, :1], out[:, 1:1 + p], out[:, 1 + p:]
+        return v, a_mot - a_mot.mean(dim=1, keepdim=True), a_tele - a_tele.mean(dim=1, keepdim=True)
+
+    def forward(self, obs: th.Tensor, weights: th.Tensor) -> th.Tensor:  # type: ignore[override]
+        """:return: ``(B, P * N, K)``."""
+        v, a_mot, a_tele = self.heads(obs, weights)
+        p, n = self.action_factors
+        q = v[:, :, None, :] + a_mot[:, :, None, :] + a_tele[:, None, :, :]  # (B, P, N, K)
+        return q.reshape(-1, p * n, self.reward_dim)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data["action_factors"] = self.action_factors
+        return data
+
+
 class EnvelopePolicy(CachedModeMixin, DQNPolicy):
     """DQN policy whose two networks are :class:`VectorQNetwork`; acts greedily on ``w . Q(s, w)``.
 
@@ -139,18 +232,36 @@ class EnvelopePolicy(CachedModeMixin, DQNPolicy):
     """
 
     def __init__(self, observation_space, action_space, lr_schedule, reward_dim: int = 3,
-                 eval_weights: Sequence[float] | None = None, **kwargs):
+                 eval_weights: Sequence[float] | None = None, action_factors=None, **kwargs):
         self.reward_dim = int(reward_dim)
+        self.action_factors = tuple(int(v) for v in action_factors) if action_factors else None
         w = np.full(self.reward_dim, 1.0 / self.reward_dim) if eval_weights is None else np.asarray(eval_weights, float)
         self.eval_weights = check_simplex(w, "eval_weights").tolist()
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
 
     def make_q_net(self) -> VectorQNetwork:  # type: ignore[override]
         net_args = self._update_features_extractor(self.net_args, features_extractor=None)
+        if self.action_factors is not None:
+            return FactoredVectorQNetwork(reward_dim=self.reward_dim, action_factors=self.action_factors,
+                                          **net_args).to(self.device)
         return VectorQNetwork(reward_dim=self.reward_dim, **net_args).to(self.device)
 
-    def greedy_actions(self, obs: th.Tensor, weights: th.Tensor) -> th.Tensor:
-        """``argmax_a w . Q(s, a, w)`` ``(B,)`` for ``obs (B, D)`` and ``weights (B, K)``."""
+    def greedy_actions(self, obs: th.Tensor, weights: th.Tensor, serving: th.Tensor | None = None,
+                       hysteresis: float = 0.0) -> th.Tensor:
+        """``argmax_a w . Q(s, a, w)`` ``(B,)`` for ``obs (B, D)`` and ``weights (B, K)``.
+
+        With the factored head, ``serving (B, 1)`` node indices and ``hysteresis = h > 0`` the node
+        is chosen as DDQN's (an A3 event on the scalarized node advantage ``w . A_tele``): leave the
+        serving node only for one better by more than h.
+        """
+        if hysteresis > 0 and serving is not None and isinstance(self.q_net, FactoredVectorQNetwork):
+            _, a_mot, a_tele = self.q_net.heads(obs, weights)
+            mot = th.einsum("bpk,bk->bp", a_mot, weights)
+            tele = th.einsum("bck,bk->bc", a_tele, weights)
+            best = tele.argmax(dim=1, keepdim=True)
+            gap = tele.gather(1, best) - tele.gather(1, serving)
+            node = th.where(gap > hysteresis, best, serving)
+            return (mot.argmax(dim=1, keepdim=True) * tele.shape[1] + node).squeeze(1)
         q = self.q_net(obs, weights)
         return th.einsum("bak,bk->ba", q, weights).argmax(dim=1)
 
@@ -160,7 +271,8 @@ class EnvelopePolicy(CachedModeMixin, DQNPolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(dict(reward_dim=self.reward_dim, eval_weights=self.eval_weights))
+        data.update(dict(reward_dim=self.reward_dim, eval_weights=self.eval_weights,
+                         action_factors=self.action_factors))
         return data
 
 
@@ -191,7 +303,7 @@ def envelope_target(
 
     :param reward_vectors: ``(B, K)`` vector rewards.
     :param dones: ``(B, 1)`` 1.0 where terminated.
-    :param gamma: gamma_d.
+    :param gamma: gamma_d, a float or ``(B, 1)`` per-sample bootstrap discounts (n-step replay).
     :param weights: ``(J, K)`` the preferences w_j every transition is paired with.
     :param next_q_select: ``(B, I, A, K)`` ``Q(s'_b, a, w'_i)`` that picks ``(a*, w'*)`` per (b, j)
         (online network: Double-DQN style; pass the target network's values for the original).
@@ -207,6 +319,8 @@ def envelope_target(
     best = scal.argmax(dim=2)  # (B, J) flat index over (w', a')
     flat_eval = next_q_eval.reshape(b, i * a, k)
     picked = th.gather(flat_eval, 1, best.unsqueeze(-1).expand(-1, -1, k))  # (B, J, K)
+    if isinstance(gamma, th.Tensor):
+        gamma = gamma.reshape(b, 1, 1)
     return reward_vectors.unsqueeze(1) + gamma * (1.0 - dones).unsqueeze(1) * picked
 
 
@@ -226,11 +340,16 @@ class EnvelopeMORL(ShieldMixin, TargetSyncMixin, DQN):
         (so Q(s, alpha) of the evaluated policy is trained directly, not only by generalization).
     :param train_preferences: ``"sample"`` (each UAV flight draws a preference, Yang et al.)
         or ``"fixed"`` (act with ``eval_weights`` while training too).
+    :param n_steps: n-step returns of the reward vector (:class:`MONStepReplayBuffer`); 1: 1-step.
     Remaining arguments are SB3 DQN's.
     """
 
     policy_aliases = {"MlpPolicy": EnvelopePolicy}  # type: ignore[assignment]
     policy: EnvelopePolicy
+    #: handover hysteresis on the scalarized node advantage (factored head only; 0: plain argmax)
+    tele_hysteresis: float = 0.0
+    #: ``(start, N)``: where the serving node's one-hot sits in the observation (set by learn.factory)
+    serving_obs_slice: tuple[int, int] | None = None
 
     def __init__(self, policy, env, *, reward_dim: int = 3, eval_weights: Sequence[float] | None = None,
                  num_sample_weights: int = 4, homotopy_initial: float = 0.0, homotopy_final: float = 1.0,
@@ -260,9 +379,14 @@ class EnvelopeMORL(ShieldMixin, TargetSyncMixin, DQN):
         if eval_weights is not None:
             policy_kwargs["eval_weights"] = list(map(float, eval_weights))
         kwargs.pop("replay_buffer_class", None)
+        n_steps = int(kwargs.pop("n_steps", 1))
         rb_kwargs = dict(kwargs.pop("replay_buffer_kwargs", None) or {})
         rb_kwargs.update(reward_dim=self.reward_dim, reward_key=reward_key)
-        super().__init__(policy, env, policy_kwargs=policy_kwargs, replay_buffer_class=MOReplayBuffer,
+        rb_class = MOReplayBuffer
+        if n_steps > 1:
+            rb_class = MONStepReplayBuffer
+            rb_kwargs.update(n_steps=n_steps, gamma=float(kwargs.get("gamma", 0.99)))
+        super().__init__(policy, env, policy_kwargs=policy_kwargs, replay_buffer_class=rb_class,
                          replay_buffer_kwargs=rb_kwargs, _init_setup_model=False, **kwargs)
         if _init_setup_model:
             self._setup_model()
@@ -294,7 +418,12 @@ class EnvelopeMORL(ShieldMixin, TargetSyncMixin, DQN):
         self.policy.set_training_mode(False)
         with th.no_grad():
             obs_t = th.as_tensor(obs, device=self.device)
-            action = self.policy.greedy_actions(obs_t, w_t.expand(obs_t.shape[0], -1)).cpu().numpy()
+            serving = None
+            if self.tele_hysteresis > 0 and self.serving_obs_slice is not None:
+                start, n = self.serving_obs_slice
+                serving = obs_t[:, start:start + n].argmax(dim=1, keepdim=True)
+            action = self.policy.greedy_actions(obs_t, w_t.expand(obs_t.shape[0], -1), serving,
+                                                self.tele_hysteresis).cpu().numpy()
         if single:
             action = action[0]
         if not deterministic:
@@ -341,7 +470,9 @@ class EnvelopeMORL(ShieldMixin, TargetSyncMixin, DQN):
             allowed = None
             if self.shield is not None and self.shielded_target:  # bootstrap only from actions the shield lets the UAV fly in s'
                 allowed = th.as_tensor(self.shield.allowed_actions(obs.cpu().numpy()), device=obs.device)
-            return envelope_target(replay_data.reward_vectors, replay_data.dones, self.gamma, weights, q_sel, q_eval,
+            discounts = getattr(replay_data, "discounts", None)
+            discounts = self.gamma if discounts is None else discounts
+            return envelope_target(replay_data.reward_vectors, replay_data.dones, discounts, weights, q_sel, q_eval,
                                    allowed)
 
     def loss(self, replay_data: MOReplayBufferSamples, weights: th.Tensor, lam: float):

@@ -111,15 +111,12 @@ def make_learner(cfg, vec_env, run_dir: str | os.PathLike | None = None):
     kwargs = sb3_kwargs(cfg)
     if name == "envelope":
         kwargs.update(envelope_kwargs(cfg))
-    if name == "ddqn" and str(cfg.learner.get("q_head", "flat")) == "factored":
+    if str(cfg.learner.get("q_head", "flat")) == "factored":
         core = vec_env.env if hasattr(vec_env, "env") else vec_env
         kwargs["policy_kwargs"]["action_factors"] = (int(core.num_primitives), int(core.num_nodes))
     n_steps = int(cfg.learner.get("n_steps", 1))
-    if n_steps > 1:
-        if name == "envelope":
-            raise ValueError(f"learner.n_steps={n_steps}: n-step returns are implemented for ddqn only; "
-                             "use learner.n_steps=1 with envelope")
-        kwargs["n_steps"] = n_steps  # SB3's n-step replay: discounted sums of n rewards, gamma^n bootstrap
+    if n_steps > 1:  # ddqn: SB3's n-step replay; envelope: MONStepReplayBuffer (vector sums, gamma^n bootstrap)
+        kwargs["n_steps"] = n_steps
     kwargs.update(replay_buffer_kwargs(cfg, kwargs))  # scale-io: {} unless train.device is CUDA (ddqn)
     model = LEARNERS[name]("MlpPolicy", vec_env, **kwargs)
     configure_acting(model, cfg, vec_env)
@@ -140,8 +137,6 @@ def configure_acting(model, cfg, env=None) -> None:
                                      int(cfg.scenario.num_tbs) + 1)
     model.shield = make_shield(cfg, builder)
     model.shielded_target = bool(cfg.learner.get("shield", {}).get("shielded_target", True))
-    if not isinstance(model, DoubleDQN):
-        return
     model.tele_hysteresis = float(cfg.learner.get("tele_hysteresis", 0.0))
     link = builder.slices.get("link")
     model.serving_obs_slice = (int(link.start), int(builder.num_nodes)) if link is not None else None
