@@ -56,6 +56,7 @@ SUMMARY_METRICS = {
     "collision": ("collision rate", "-"),
     "reached_target": ("target reached", "-"),
     "mean_rate_mbps": ("mean rate", "Mbps"),
+    "over_quota_frac": ("steps on an over-quota node", "-"),
 }
 
 

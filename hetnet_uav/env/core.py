@@ -243,7 +243,9 @@ class SwarmEnv:
         scalar = scalarize(r_vec, alpha)
         handover = np.asarray(link.handover, dtype=bool)
         rate = np.asarray(link.rate_bps, dtype=np.float64)
-        self.metrics.update(r_tran, wr, rate, handover, scalar, alpha, reached)
+        load = np.asarray(link.load)
+        over_quota = (load > self.quota)[np.asarray(link.serving)]  # soft admission lets n_c exceed Q_c
+        self.metrics.update(r_tran, wr, rate, handover, scalar, alpha, reached, over_quota)
 
         terminated = np.asarray(sim.crashed, dtype=bool).copy()
         truncated = (self.metrics.steps >= self.t_max_steps) & ~terminated

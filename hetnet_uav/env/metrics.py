@@ -9,7 +9,7 @@ from .reward import CRASH_CAUSES
 EPISODE_KEYS = (
     "uav", "sim_time_s", "transport_reward", "survival_steps", "comm_reward", "ho_prob", "handovers",
     "collision", "crash_cause", "truncated", "reached_target", "mean_rate_mbps", "final_dist_m",
-    "scalar_return", "alpha_1", "alpha_2", "alpha_3",
+    "scalar_return", "alpha_1", "alpha_2", "alpha_3", "over_quota_frac",
 )
 
 
@@ -43,16 +43,18 @@ class EpisodeAccumulator:
         self.scalar_return = np.zeros(m)
         self.alpha_sum = np.zeros((m, 3))
         self.reached = np.zeros(m, dtype=bool)
+        self.over_quota = np.zeros(m, dtype=np.int64)
 
     def reset(self, idx=None) -> None:
         """Clear the sums of slots ``idx`` (all if None)."""
         sel = slice(None) if idx is None else np.asarray(idx, dtype=np.int64)
         for arr in (self.steps, self.transport, self.wr_sum, self.rate_sum_mbps, self.handovers,
-                    self.scalar_return, self.alpha_sum, self.reached):
+                    self.scalar_return, self.alpha_sum, self.reached, self.over_quota):
             arr[sel] = 0
 
-    def update(self, r_tran, wr_mbps, rate_bps, handover, scalar_reward, alpha, reached) -> None:
-        """Add one control step of every slot. All arrays (M,), alpha (M, 3)."""
+    def update(self, r_tran, wr_mbps, rate_bps, handover, scalar_reward, alpha, reached, over_quota=None) -> None:
+        """Add one control step of every slot. All arrays (M,), alpha (M, 3); ``over_quota`` (M,)
+        bool: the UAV's serving node holds more than its quota Q_c this step (None: no)."""
         self.steps += 1
         self.transport += r_tran
         self.wr_sum += wr_mbps
@@ -61,6 +63,8 @@ class EpisodeAccumulator:
         self.scalar_return += scalar_reward
         self.alpha_sum += alpha
         self.reached |= np.asarray(reached, dtype=bool)
+        if over_quota is not None:
+            self.over_quota += np.asarray(over_quota, dtype=np.int64)
 
     def finish(self, idx: np.ndarray, cause_code: np.ndarray, truncated: np.ndarray,
                final_dist_m: np.ndarray, sim_time_s: float) -> list[dict]:
@@ -92,5 +96,6 @@ class EpisodeAccumulator:
                 "alpha_1": float(a[0]),
                 "alpha_2": float(a[1]),
                 "alpha_3": float(a[2]),
+                "over_quota_frac": float(self.over_quota[i] / n),
             })
         return rows

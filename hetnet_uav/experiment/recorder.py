@@ -22,7 +22,7 @@ EPISODE_COLUMNS: tuple[str, ...] = (
     "run_id", "method", "seed", "num_uavs", "num_tbs", "phase", "episode", "global_step", "sim_time_s", "uav",
     "transport_reward", "survival_steps", "comm_reward", "ho_prob", "handovers", "collision", "crash_cause",
     "truncated", "reached_target", "mean_rate_mbps", "final_dist_m", "scalar_return",
-    "llm_calls", "llm_failures", "llm_mean_latency_s", "alpha_1", "alpha_2", "alpha_3",
+    "llm_calls", "llm_failures", "llm_mean_latency_s", "alpha_1", "alpha_2", "alpha_3", "over_quota_frac",
 )
 
 #: Value written when an episode dict lacks a column (None = empty cell).

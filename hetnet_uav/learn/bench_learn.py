@@ -20,7 +20,7 @@ import numpy as np
 
 from .reference_bench import METRICS, evaluate_references, summarize
 
-TABLE = ("reached", "transport", "survival", "comm", "ho_prob", "collision")
+TABLE = ("reached", "transport", "survival", "comm", "ho_prob", "collision", "over_quota")
 
 
 def _rows(csv_path: Path) -> list[dict]:

@@ -22,6 +22,7 @@ METRICS = (
     ("comm", "comm_reward", "Mbps"),
     ("ho_prob", "ho_prob", "1/step"),
     ("return", "scalar_return", "sum alpha.r per flight"),
+    ("over_quota", "over_quota_frac", "fraction of steps on a node above its quota"),
 )
 
 #: label -> overrides of the reference methods
@@ -59,7 +60,7 @@ def evaluate_references(overrides: Sequence[str] = (), references: Sequence[str]
 
 def summarize(rows: list[dict]) -> dict[str, float]:
     """Per-flight means of :data:`METRICS` (NaN without rows)."""
-    return {short: float(np.mean([r[key] for r in rows])) if rows else float("nan") for short, key, _ in METRICS}
+    return {short: float(np.mean([r.get(key, np.nan) for r in rows])) if rows else float("nan") for short, key, _ in METRICS}
 
 
 def run(num_uavs: Sequence[int] = (5, 10, 20, 30), scenarios: Sequence[str] = ("default", "sparse"),
