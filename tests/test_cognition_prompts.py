@@ -141,7 +141,7 @@ def test_haps_prompt_and_rule_thresholds():
     assert "HAPS backhaul in use: 42.0 of 100.0 Mbps" in prompt
     assert "Z1 (home TBS-1) 5, Z2 (home TBS-2) 4, Z3 (home TBS-3) 1, Z4 (no TBS) 0" in prompt
     assert "Z1 to Z4" in prompt
-    rule = RuleHapsBackend(near_quota_fraction=0.8)
+    rule = RuleHapsBackend(near_quota_fraction=0.8, rule="near_quota")
     # near quota: n >= 0.8 * 5 = 4 -> TBS-1, TBS-2 offload; HAPS not congested (2 < 5, 42 < 80 Mbps)
     assert rule.answer(prompt) == "Z1: Offload\nZ2: Offload\nZ3: Idle\nZ4: Idle"
     # HAPS congested by backhaul (85 >= 80 Mbps): zones whose TBS has room and holds UAVs recall
@@ -150,6 +150,24 @@ def test_haps_prompt_and_rule_thresholds():
     # every node near quota: nowhere to offload -> Idle
     p3 = build_haps_prompt(["TBS-1", "HAPS"], [5, 4], [5, 5], 10e6, 100e6, [6], [0])
     assert rule.answer(p3) == "Z1: Idle"
+
+
+def test_haps_breach_rule_acts_only_on_exceeded_quotas():
+    rule = RuleHapsBackend()  # default: breach
+    assert rule.rule == "breach"
+    # 4/5 and 5/5 breach nothing: Idle everywhere (near_quota would offload Z1 and Z2)
+    p = build_haps_prompt(["TBS-1", "TBS-2", "TBS-3", "HAPS"], [5, 4, 1, 2], [5] * 4, 42e6, 100e6,
+                          [5, 4, 1, 0], [0, 1, 2, -1])
+    assert rule.answer(p) == "Z1: Idle\nZ2: Idle\nZ3: Idle\nZ4: Idle"
+    # TBS-1 at 7/5 with room elsewhere: Offload; HAPS at 6/5: zones whose TBS has room recall, a full one not
+    p2 = build_haps_prompt(["TBS-1", "TBS-2", "TBS-3", "HAPS"], [7, 3, 5, 6], [5] * 4, 100e6, 100e6,
+                           [7, 3, 5], [0, 1, 2])
+    assert rule.answer(p2) == "Z1: Offload\nZ2: Recall\nZ3: Idle"
+    # an overloaded TBS with nowhere to go (every other node full): Idle; empty zones: Idle
+    p3 = build_haps_prompt(["TBS-1", "TBS-2", "HAPS"], [6, 5, 5], [5] * 3, 100e6, 100e6, [6, 0], [0, 1])
+    assert rule.answer(p3) == "Z1: Idle\nZ2: Idle"
+    with pytest.raises(ValueError, match="haps_rule"):
+        RuleHapsBackend(rule="always")
 
 
 @pytest.mark.parametrize(

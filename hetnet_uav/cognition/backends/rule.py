@@ -27,11 +27,20 @@ Few-shot examples whose (neighbour, link) descriptors equal the current ones are
 and blended in: ``w = (1 - β) w_table + β mean(w_examples)`` with β = ``rule_example_blend``.
 The answer is ``[w1, w2, w3]`` with two decimals.
 
-HAPS rules, from the prompt's load numbers (f = ``cognition.haps_near_quota_fraction``):
-the HAPS is *congested* when its load n_H >= Q_H or its backhaul in use >= f·C_max; a TBS
-is *near quota* when n_c >= f·Q_c. Zone z of TBS c: **Offload** when c is near quota, the
-zone holds UAVs and some other node is not near quota; **Recall** when the HAPS is
-congested, c is not near quota and the zone holds UAVs; **Idle** otherwise.
+HAPS rules, from the prompt's load numbers (``cognition.haps_rule``):
+
+- ``breach`` (default): act only where R_T^HAPS = η1 ΣR − η2 Σ max(0, n_c − Q_c) loses to an
+  overload. Zone z of TBS c: **Offload** when n_c > Q_c, the zone holds UAVs and some other
+  node has room (n < Q); **Recall** when the HAPS is over quota (n_H > Q_H), c has room and
+  the zone holds UAVs; **Idle** otherwise. At 20 UAVs on 5 nodes of quota 5 the nodes sit at
+  4/5 most of the time; the ``near_quota`` rule then offloaded and recalled every zone at
+  every T_HAPS tick (0 Idle in 300 directives of a paper-budget evaluation) and cost 4 Mbps
+  of comm reward per UAV against the tier off.
+- ``near_quota`` (the earlier rule, f = ``cognition.haps_near_quota_fraction``): the HAPS is
+  *congested* when its load n_H >= Q_H or its backhaul in use >= f·C_max; a TBS is *near
+  quota* when n_c >= f·Q_c. Zone z of TBS c: **Offload** when c is near quota, the zone
+  holds UAVs and some other node is not near quota; **Recall** when the HAPS is congested,
+  c is not near quota and the zone holds UAVs; **Idle** otherwise.
 """
 
 from __future__ import annotations
@@ -121,10 +130,14 @@ class RuleHapsBackend(LLMBackend):
 
     name = "rule"
 
-    def __init__(self, near_quota_fraction: float = 0.8, model: str = "rule-haps"):
+    RULES = ("breach", "near_quota")
+
+    def __init__(self, near_quota_fraction: float = 0.8, model: str = "rule-haps", rule: str = "breach"):
         if not 0.0 < near_quota_fraction <= 1.0:
             raise ValueError(f"haps_near_quota_fraction must be in (0, 1], got {near_quota_fraction}")
-        self.f, self.model = float(near_quota_fraction), model
+        if rule not in self.RULES:
+            raise ValueError(f"haps_rule={rule!r}; allowed: {', '.join(self.RULES)}")
+        self.f, self.model, self.rule = float(near_quota_fraction), model, rule
 
     def answer(self, prompt: str) -> str:
         loads_m, back_m, zones_m = _LOADS.search(prompt), _BACKHAUL.search(prompt), _ZONES.search(prompt)
@@ -133,6 +146,8 @@ class RuleHapsBackend(LLMBackend):
         loads = {name: (int(n), int(q)) for name, n, q in _LOAD_ITEM.findall(loads_m.group(1))}
         used, cap = float(back_m.group(1)), float(back_m.group(2))
         zones = _ZONE_ITEM.findall(zones_m.group(1))
+        if self.rule == "breach":
+            return self._breach(loads, zones)
         near = {name: n >= self.f * q for name, (n, q) in loads.items()}
         haps_n, haps_q = loads.get("HAPS", (0, 1))
         haps_congested = haps_n >= haps_q or used >= self.f * cap
@@ -146,6 +161,22 @@ class RuleHapsBackend(LLMBackend):
                 elif haps_congested and not near[node]:
                     directive = "Recall"
             assert directive in DIRECTIVES
+            lines.append(f"Z{k}: {directive}")
+        return "\n".join(lines)
+
+    @staticmethod
+    def _breach(loads: dict, zones: list) -> str:
+        """The ``breach`` rule (module doc): directives only where a quota is exceeded."""
+        over = {name: n > q for name, (n, q) in loads.items()}
+        room = {name: n < q for name, (n, q) in loads.items()}
+        lines = []
+        for k, node, count in zones:
+            directive = "Idle"
+            if node and node in loads and int(count) > 0:
+                if over[node] and any(room[name] for name in loads if name != node):
+                    directive = "Offload"
+                elif over.get("HAPS", False) and room[node]:
+                    directive = "Recall"
             lines.append(f"Z{k}: {directive}")
         return "\n".join(lines)
 
