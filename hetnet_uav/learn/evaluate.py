@@ -32,7 +32,8 @@ class TrajectoryRecorder:
 
     def __init__(self, env):
         self.core = unwrap_core(env)
-        self.frames: dict[str, list] = {k: [] for k in ("pos_m", "target_m", "serving", "crashed", "separation")}
+        self.frames: dict[str, list] = {k: [] for k in ("pos_m", "target_m", "serving", "crashed", "separation",
+                                                         "haps_reward")}
         self._prev_pos = self._prev_vel = self._prev_tgt = None
 
     def before_step(self) -> None:
@@ -57,6 +58,7 @@ class TrajectoryRecorder:
         self.frames["serving"].append(np.asarray(info["serving"], dtype=np.int16))
         self.frames["crashed"].append(np.asarray(terminated, dtype=bool))
         self.frames["separation"].append(sep)
+        self.frames["haps_reward"].append(np.float32(info.get("haps_reward", np.nan)))  # R_T^HAPS of this step
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {k: np.stack(v) for k, v in self.frames.items()}
