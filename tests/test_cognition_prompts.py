@@ -153,8 +153,8 @@ def test_haps_prompt_and_rule_thresholds():
 
 
 def test_haps_breach_rule_acts_only_on_exceeded_quotas():
-    rule = RuleHapsBackend()  # default: breach
-    assert rule.rule == "breach"
+    assert RuleHapsBackend().rule == "near_quota"  # the default
+    rule = RuleHapsBackend(rule="breach")
     # 4/5 and 5/5 breach nothing: Idle everywhere (near_quota would offload Z1 and Z2)
     p = build_haps_prompt(["TBS-1", "TBS-2", "TBS-3", "HAPS"], [5, 4, 1, 2], [5] * 4, 42e6, 100e6,
                           [5, 4, 1, 0], [0, 1, 2, -1])

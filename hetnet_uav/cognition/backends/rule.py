@@ -29,18 +29,22 @@ The answer is ``[w1, w2, w3]`` with two decimals.
 
 HAPS rules, from the prompt's load numbers (``cognition.haps_rule``):
 
-- ``breach`` (default): act only where R_T^HAPS = η1 ΣR − η2 Σ max(0, n_c − Q_c) loses to an
-  overload. Zone z of TBS c: **Offload** when n_c > Q_c, the zone holds UAVs and some other
-  node has room (n < Q); **Recall** when the HAPS is over quota (n_H > Q_H), c has room and
-  the zone holds UAVs; **Idle** otherwise. At 20 UAVs on 5 nodes of quota 5 the nodes sit at
-  4/5 most of the time; the ``near_quota`` rule then offloaded and recalled every zone at
-  every T_HAPS tick (0 Idle in 300 directives of a paper-budget evaluation) and cost 4 Mbps
-  of comm reward per UAV against the tier off.
-- ``near_quota`` (the earlier rule, f = ``cognition.haps_near_quota_fraction``): the HAPS is
-  *congested* when its load n_H >= Q_H or its backhaul in use >= f·C_max; a TBS is *near
-  quota* when n_c >= f·Q_c. Zone z of TBS c: **Offload** when c is near quota, the zone
-  holds UAVs and some other node is not near quota; **Recall** when the HAPS is congested,
-  c is not near quota and the zone holds UAVs; **Idle** otherwise.
+- ``near_quota`` (default; the paper: "if n_c is close to Q_c"), f =
+  ``cognition.haps_near_quota_fraction``: the HAPS is *congested* when its load n_H >= Q_H or
+  its backhaul in use >= f·C_max; a TBS is *near quota* when n_c >= f·Q_c. Zone z of TBS c:
+  **Offload** when c is near quota, the zone holds UAVs and some other node is not near
+  quota; **Recall** when the HAPS is congested, c is not near quota and the zone holds UAVs;
+  **Idle** otherwise.
+- ``breach``: act only once a quota is exceeded. Zone z of TBS c: **Offload** when
+  n_c > Q_c, the zone holds UAVs and some other node has room (n < Q); **Recall** when the
+  HAPS is over quota (n_H > Q_H), c has room and the zone holds UAVs; **Idle** otherwise.
+
+At 20 UAVs on 5 nodes of quota 5 the nodes sit at 4–5 of 5, so ``near_quota`` offloads or
+recalls nearly every zone at every T_HAPS tick (0 Idle in 300 directives of one evaluation).
+On validation seeds 2000–2002 with the three ``train=paper`` hier_llm policies it keeps UAVs
+off over-quota nodes best (30 % of steps against 45 % for ``breach`` and 50 % with the tier
+off) and gives the highest R_T^HAPS (407 against 364 and 334), at a per-UAV comm cost
+(24.1 against 25.3 and 28.0 Mbps); docs/modeling/cognition.md.
 """
 
 from __future__ import annotations
@@ -130,9 +134,9 @@ class RuleHapsBackend(LLMBackend):
 
     name = "rule"
 
-    RULES = ("breach", "near_quota")
+    RULES = ("near_quota", "breach")
 
-    def __init__(self, near_quota_fraction: float = 0.8, model: str = "rule-haps", rule: str = "breach"):
+    def __init__(self, near_quota_fraction: float = 0.8, model: str = "rule-haps", rule: str = "near_quota"):
         if not 0.0 < near_quota_fraction <= 1.0:
             raise ValueError(f"haps_near_quota_fraction must be in (0, 1], got {near_quota_fraction}")
         if rule not in self.RULES:
