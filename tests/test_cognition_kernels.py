@@ -95,5 +95,27 @@ def test_compiled_memory_open_close_equal_numpy():
                   "success", "valid", "usable", "count", "_open_slot"):
             assert np.array_equal(getattr(fast, f), getattr(ref, f), equal_nan=True), (t, f)
     q = rng.normal(size=(m, 6))
-    for a, b in zip(fast.retrieve(np.arange(m), q, 3), ref.retrieve(np.arange(m), q, 3)):
-        assert np.array_equal(a, b)
+    (s_fast, f_fast), (s_ref, f_ref) = fast.retrieve(np.arange(m), q, 3), ref.retrieve(np.arange(m), q, 3)
+    assert np.array_equal(f_fast, f_ref) and f_ref.any() and not f_ref.all()
+    assert np.array_equal(s_fast[f_fast], s_ref[f_ref])  # past the found ones the slots are arbitrary
+
+
+def test_compiled_retrieval_equals_numpy_on_a_large_memory():
+    """K nearest usable experiences, nearest first, on both paths (distinct distances); subsets of
+    UAVs and K >= capacity too."""
+    rng = np.random.default_rng(7)
+    m, cap = 50, 40
+    fast, ref = FewShotMemory(m, cap, 6), FewShotMemory(m, cap, 6, use_numba=False)
+    for _ in range(cap + 5):
+        kin = rng.normal(size=(m, 6)) * 50.0
+        codes = (rng.integers(0, 3, m), rng.integers(0, 3, m), rng.integers(0, 3, m))
+        out, crashed, w = rng.normal(0.0, 10.0, m), rng.random(m) < 0.1, rng.dirichlet(np.ones(3), m)
+        for mem in (fast, ref):
+            mem.open(np.arange(m), kin, *codes)
+            mem.close(np.arange(m), out, crashed, w, -10.0)
+    for idx, k in ((np.arange(m), 5), (np.array([3, 17, 4, 49]), 5), (np.arange(m), cap + 3), (np.array([0]), 1)):
+        q = rng.normal(size=(idx.size, 6)) * 50.0
+        (s_fast, f_fast), (s_ref, f_ref) = fast.retrieve(idx, q, k), ref.retrieve(idx, q, k)
+        assert s_fast.shape == s_ref.shape == (idx.size, min(k, cap))
+        assert np.array_equal(f_fast, f_ref) and f_ref.any()
+        assert np.array_equal(s_fast[f_fast], s_ref[f_ref])

@@ -75,3 +75,42 @@ def _memory_close(idx, outcome, crashed, weights, rho_thresh, open_slot,
 
 memory_open_kernel = njit(cache=True)(_memory_open) if njit is not None else None
 memory_close_kernel = njit(cache=True)(_memory_close) if njit is not None else None
+
+
+def _memory_knn(idx, q, kin, kin_sq, usable, slots, found):  # pragma: no cover
+    """``FewShotMemory.retrieve``: for row r (UAV ``idx[r]``, query ``q[r]`` (D,)) the k =
+    ``slots.shape[1]`` usable slots nearest to q, nearest first (ties: lower slot first), by
+    the same formula ``|a|^2 - 2 a.q + |q|^2``. Unfilled places: slot 0, found False."""
+    k = slots.shape[1]
+    best = np.empty(k)
+    for r in range(idx.shape[0]):
+        u = idx[r]
+        qq = 0.0
+        for d in range(q.shape[1]):
+            qq += q[r, d] * q[r, d]
+        n = 0
+        for s in range(kin.shape[1]):
+            if not usable[u, s]:
+                continue
+            dot = 0.0
+            for d in range(q.shape[1]):
+                dot += kin[u, s, d] * q[r, d]
+            dist = kin_sq[u, s] - 2.0 * dot + qq
+            if n == k and not dist < best[k - 1]:
+                continue
+            j = n if n < k else k - 1  # insertion: shift the larger ones right
+            while j > 0 and dist < best[j - 1]:
+                best[j] = best[j - 1]
+                slots[r, j] = slots[r, j - 1]
+                j -= 1
+            best[j] = dist
+            slots[r, j] = s
+            if n < k:
+                n += 1
+        for j in range(k):
+            found[r, j] = j < n
+            if j >= n:
+                slots[r, j] = 0
+
+
+memory_knn_kernel = njit(cache=True)(_memory_knn) if njit is not None else None

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernels import memory_close_kernel, memory_open_kernel
+from .kernels import memory_close_kernel, memory_knn_kernel, memory_open_kernel
 
 
 def _rows(a: np.ndarray, shape: tuple) -> np.ndarray:
@@ -181,7 +181,9 @@ class FewShotMemory:
         """The ``k`` nearest successful experiences of UAVs ``idx`` (R,) to ``kin`` (R, D).
 
         :return: ``(slots (R, k) int, found (R, k) bool)``; slots are nearest first and
-            index this memory's per-UAV buffers (``self.weights[idx[r], slots[r, j]]``).
+            index this memory's per-UAV buffers (``self.weights[idx[r], slots[r, j]]``). Equal
+            distances: the lower slot first on the compiled path (the numpy path leaves their
+            order to ``argpartition``); places past the found ones hold arbitrary slots.
         """
         idx = np.asarray(idx, dtype=np.int64)
         r = idx.size
@@ -189,6 +191,10 @@ class FewShotMemory:
         if r == 0 or k <= 0:
             return np.zeros((r, 0), dtype=np.int64), np.zeros((r, 0), dtype=bool)
         q = np.asarray(kin, dtype=float)
+        if self.use_numba and memory_knn_kernel is not None:  # one pass, no (R, C) distance matrix
+            slots, found = np.empty((r, k), dtype=np.int64), np.empty((r, k), dtype=bool)
+            memory_knn_kernel(idx, np.ascontiguousarray(q), self.kin, self.kin_sq, self.usable, slots, found)
+            return slots, found
         full = r == self.num_uavs and bool((idx == np.arange(r)).all())
         kin_m, kin_sq, usable = (
             (self.kin, self.kin_sq, self.usable)
