@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from .base import Completion, LLMBackend, Request
+from .base import Completion, LLMBackend, Request, RequestBatch
 from .openai_backend import OpenAIBackend
 from .replay import ReplayBackend, ReplayMissError
 from .rule import RuleEdgeBackend, RuleHapsBackend
@@ -48,6 +48,7 @@ __all__ = [
     "Completion",
     "LLMBackend",
     "Request",
+    "RequestBatch",
     "OpenAIBackend",
     "ReplayBackend",
     "ReplayMissError",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Sequence
 
 
 @dataclass(frozen=True)
@@ -15,6 +15,29 @@ class Request:
     prompt: str
     sim_time_s: float
     num_zones: int = 0  # HAPS: zones the answer must cover
+
+
+class RequestBatch(Sequence):
+    """The requests of one tick as columns (``callers``, ``prompts``; one ``sim_time_s``):
+    a sequence of :class:`Request` whose items are built on access, so that a batch of R
+    calls holds no R request objects (they would outlive the young GC generations)."""
+
+    __slots__ = ("tier", "callers", "prompts", "sim_time_s", "num_zones")
+
+    def __init__(self, tier: str, callers: Sequence[int], prompts: Sequence[str], sim_time_s: float,
+                 num_zones: int = 0):
+        if len(callers) != len(prompts):
+            raise ValueError(f"{len(callers)} callers but {len(prompts)} prompts")
+        self.tier, self.callers, self.prompts = tier, list(callers), list(prompts)
+        self.sim_time_s, self.num_zones = float(sim_time_s), int(num_zones)
+
+    def __len__(self) -> int:
+        return len(self.prompts)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        return Request(self.tier, self.callers[i], self.prompts[i], self.sim_time_s, self.num_zones)
 
 
 @dataclass(frozen=True)
@@ -40,6 +63,16 @@ class LLMBackend:
 
     def complete(self, request: Request) -> Completion:  # pragma: no cover - interface
         raise NotImplementedError
+
+    def complete_batch(self, requests: Sequence[Request]) -> list[Completion]:
+        """Answers to all requests of one tick, in order (synchronous backends); ``requests``
+        is often a :class:`RequestBatch`.
+
+        The default calls :meth:`complete` once per request; a backend may answer faster in
+        bulk but must give the same answers. An exception fails the whole batch (the
+        scheduler then asks :meth:`complete` call by call, so that one bad request fails alone).
+        """
+        return [self.complete(r) for r in requests]
 
     async def acomplete(self, request: Request) -> Completion:  # pragma: no cover - interface
         raise NotImplementedError

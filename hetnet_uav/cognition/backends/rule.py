@@ -41,7 +41,7 @@ import re
 import numpy as np
 
 from ..prompts import DIRECTIVES, format_weights
-from .base import Completion, LLMBackend, Request
+from .base import Completion, LLMBackend, Request, RequestBatch
 
 _STATE = re.compile(
     r"Distance to target is (Far|Approaching|Near)\. (?:Neighbor UAV-\d+ is in the "
@@ -68,6 +68,20 @@ EDGE_TABLE = {  # (neighbour zone, link, target) -> weights; None = any
 _TABLE_CACHE: dict = {}
 
 
+def _line_starting(text: str, head: str):
+    """The first line of ``text`` (split at "\\n") that starts with ``head``, or None; found
+    without splitting the whole text."""
+    if text.startswith(head):
+        start = 0
+    else:
+        start = text.find("\n" + head)
+        if start < 0:
+            return None
+        start += 1
+    end = text.find("\n", start)
+    return text[start:] if end < 0 else text[start:end]
+
+
 def table_weights(neighbour: str, link: str, target: str) -> np.ndarray:
     """The edge table above for one descriptor triple."""
     for (n, lk, t), w in EDGE_TABLE.items():
@@ -77,22 +91,40 @@ def table_weights(neighbour: str, link: str, target: str) -> np.ndarray:
 
 
 class RuleEdgeBackend(LLMBackend):
-    """Rule-based stand-in for the edge LLM (see module doc)."""
+    """Rule-based stand-in for the edge LLM (see module doc).
+
+    The answer is a pure function of two prompt lines, ``[Current State]`` (only its three
+    descriptors) and ``[Historical Example(s)]``, so answers are cached by (descriptors,
+    examples line): exact, and bounded by ``cache_size`` entries (cleared when full).
+    """
 
     name = "rule"
 
-    def __init__(self, example_blend: float = 0.5, model: str = "rule-edge"):
+    def __init__(self, example_blend: float = 0.5, model: str = "rule-edge", cache_size: int = 65536):
         if not 0.0 <= example_blend <= 1.0:
             raise ValueError(f"rule_example_blend must be in [0, 1], got {example_blend}")
         self.blend, self.model = float(example_blend), model
+        self.cache_size = int(cache_size)
+        self._cache: dict[tuple, str] = {}
+        self._completions: dict[str, Completion] = {}  # answer text -> one shared (frozen) Completion
 
     def answer(self, prompt: str) -> str:
-        lines = prompt.split("\n")
-        state = next((ln for ln in lines if ln.startswith("[Current State]")), prompt)
-        m = _STATE.search(state)
+        state = _line_starting(prompt, "[Current State]")
+        m = _STATE.search(prompt if state is None else state)
         if m is None:
             return "I cannot read the current state."
         target, neighbour, link = m.group(1), m.group(2) or "Safe", m.group(3)
+        examples = (_line_starting(prompt, "[Historical Example") or "") if self.blend > 0.0 else ""
+        key = (neighbour, link, target, examples)
+        text = self._cache.get(key)
+        if text is None:
+            if len(self._cache) >= self.cache_size:
+                self._cache.clear()
+            text = self._cache[key] = self._weights_text(neighbour, link, target, examples)
+        return text
+
+    def _weights_text(self, neighbour: str, link: str, target: str, examples: str) -> str:
+        """The table weights for the descriptors, blended with the matching examples, as ``[a, b, c]``."""
         w = _TABLE_CACHE.get((neighbour, link, target))
         if w is None:
             w = _TABLE_CACHE.setdefault(
@@ -100,7 +132,6 @@ class RuleEdgeBackend(LLMBackend):
             )
         if self.blend > 0.0:
             key = f"When Neighbor was {neighbour} and Link was {link}, optimal weights were ("
-            examples = next((ln for ln in lines if ln.startswith("[Historical Example")), "")
             if key in examples:
                 n, acc = 0, [0.0, 0.0, 0.0]
                 for part in examples.split(key)[1:]:  # each matching example's "(a, b, c)"
@@ -114,6 +145,20 @@ class RuleEdgeBackend(LLMBackend):
 
     def complete(self, request: Request) -> Completion:
         return Completion(self.answer(request.prompt))
+
+    def complete_batch(self, requests) -> list[Completion]:
+        """:meth:`complete` of every request; equal answers share one (immutable) ``Completion``."""
+        out, shared = [], self._completions
+        prompts = requests.prompts if isinstance(requests, RequestBatch) else [r.prompt for r in requests]
+        for prompt in prompts:
+            text = self.answer(prompt)
+            c = shared.get(text)
+            if c is None:
+                if len(shared) >= self.cache_size:
+                    shared.clear()
+                c = shared[text] = Completion(text)
+            out.append(c)
+        return out
 
 
 class RuleHapsBackend(LLMBackend):
