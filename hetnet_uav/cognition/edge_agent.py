@@ -25,10 +25,31 @@ import numpy as np
 from .kernels import semantic_codes_kernel
 from .memory import FewShotMemory
 from .parsing import ParsedWeights, parse_weights
-from .prompts import _edge_example, build_edge_prompt, edge_current_state
-from .semantics import HANDOVER, SAFE, STABLE, SemanticState, SemanticThresholds, discretize
+from .prompts import (
+    EDGE_ROLE,
+    EDGE_TASK,
+    _edge_example,
+    build_edge_prompt,
+    edge_current_state,
+    edge_examples_section,
+)
+from .semantics import (
+    HANDOVER,
+    LINK_STATES,
+    NEIGHBOUR_ZONES,
+    SAFE,
+    STABLE,
+    TARGET_STATES,
+    SemanticState,
+    SemanticThresholds,
+    discretize,
+)
 
 KIN_DIM = 6
+CACHE_SIZE = 65536  # entries of each string / parse cache below (cleared when full)
+_STATE_HEAD = tuple(f"[Current State]: Distance to target is {t}. " for t in TARGET_STATES)
+_LINK_TAIL = tuple(f" is {lk}." for lk in LINK_STATES)
+_NO_NEIGHBOUR = "No neighbor UAV is within sensing range (Safe zone)."
 
 
 @dataclass
@@ -68,6 +89,10 @@ class EdgeAgents:
             [th.sensing_range_m, th.d_safe_m, th.warning_factor * th.d_safe_m, th.wr_stable_mbps,
              th.target_near_m, th.target_far_m]
         )
+        self.fast_prompts = True  # False: build prompts one at a time (the reference path)
+        self._sentences: dict[int, str] = {}  # example code -> sentence
+        self._lines: dict[bytes, str] = {}  # (K,) example codes -> examples line
+        self._parsed: dict[str, ParsedWeights] = {}  # answer text -> parse
 
     # ------------------------------------------------------------------ state
     def kinematic_state(self, snap: dict) -> np.ndarray:
@@ -156,7 +181,14 @@ class EdgeAgents:
         self.memory.open(self._everyone, kin, sem.neighbour_zone, sem.link_state, sem.target_state)
         if idx.size == 0:
             return EdgeTick(idx, [], sem, trig)
-        names = snap["node_names"]
+        prompts = (self._prompts_fast if self.fast_prompts else self._prompts_reference)(
+            idx, sem, slots, found, snap["node_names"]
+        )
+        return EdgeTick(idx, prompts, sem, trig)
+
+    def _prompts_reference(self, idx, sem: SemanticState, slots, found, names) -> list[str]:
+        """Prompts of UAVs ``idx`` (R,), one at a time through :mod:`.prompts` (the reference
+        of :meth:`_prompts_fast`)."""
         mem = self.memory
         # gather everything per prompt as Python scalars at once (vectorized), then format
         rows = idx[:, None]
@@ -176,8 +208,78 @@ class EdgeAgents:
                 if found_l[r][j]
             ]
             prompts.append(build_edge_prompt(state, examples))
-        return EdgeTick(idx, prompts, sem, trig)
+        return prompts
 
-    @staticmethod
-    def parse(answer) -> ParsedWeights:
-        return parse_weights(answer)
+    def _example_codes(self, idx, slots, found) -> np.ndarray | None:
+        """(R, K) int code of each retrieved example (neighbour, link, weights in hundredths;
+        -1 where none was found), or None when a weight is outside [0, 1] (codes would clash).
+
+        ``rint(w * 100) / 100`` is exactly ``np.round(w, 2)``, what the prompt prints."""
+        mem, rows = self.memory, idx[:, None]
+        w = np.rint(mem.weights[rows, slots] * 100.0)  # (R, K, 3)
+        ok = found[:, :, None]
+        if not bool(((w >= 0.0) & (w <= 100.0) | ~ok).all()):
+            return None
+        w = np.where(ok, w, 0.0).astype(np.int64)
+        codes = (mem.neighbour_zone[rows, slots].astype(np.int64) * 3 + mem.link_state[rows, slots]) * 101
+        codes = ((codes + w[:, :, 0]) * 101 + w[:, :, 1]) * 101 + w[:, :, 2]
+        return np.where(found, codes, -1)
+
+    def _examples_line(self, key: bytes) -> str:
+        """The ``[Historical Example(s)]`` line of one prompt from its (K,) int64 example codes
+        as bytes (cached; bytes keys, unlike tuples, are no work for the garbage collector)."""
+        line = self._lines.get(key)
+        if line is None:
+            sentences = []
+            for c in np.frombuffer(key, dtype=np.int64).tolist():
+                if c < 0:
+                    continue
+                s = self._sentences.get(c)
+                if s is None:
+                    c3, w3 = divmod(c, 101)
+                    c2, w2 = divmod(c3, 101)
+                    nl, w1 = divmod(c2, 101)
+                    s = self._sentences[c] = _edge_example(nl // 3, nl % 3, w1 / 100, w2 / 100, w3 / 100)
+                sentences.append(s)
+            for cache in (self._lines, self._sentences):
+                if len(cache) >= CACHE_SIZE:
+                    cache.clear()
+            line = self._lines[key] = edge_examples_section(sentences)
+        return line
+
+    def _prompts_fast(self, idx, sem: SemanticState, slots, found, names) -> list[str]:
+        """The same prompts as :meth:`_prompts_reference`: example lines cached by their codes
+        (few distinct ones), the state line from one f-string per UAV."""
+        codes = self._example_codes(idx, slots, found)
+        if codes is None:
+            return self._prompts_reference(idx, sem, slots, found, names)
+        tgt, nid = sem.target_state[idx].tolist(), sem.neighbour_id[idx].tolist()
+        nzone, ndist = sem.neighbour_zone[idx].tolist(), sem.neighbour_dist_m[idx].tolist()
+        serv, link = sem.serving[idx].tolist(), sem.link_state[idx].tolist()
+        head, tail, zones, line = _STATE_HEAD, _LINK_TAIL, NEIGHBOUR_ZONES, self._examples_line
+        raw, width = np.ascontiguousarray(codes, dtype=np.int64).tobytes(), 8 * codes.shape[1]
+        prompts = []
+        for r in range(idx.size):
+            near = (
+                _NO_NEIGHBOUR if nid[r] < 0 else f"Neighbor UAV-{nid[r]} is in the {zones[nzone[r]]} zone ({ndist[r]:.1f}m)."
+            )
+            prompts.append(
+                f"{EDGE_ROLE}\n{head[tgt[r]]}{near} Network link to {names[serv[r]]}{tail[link[r]]}\n"
+                f"{line(raw[r * width:(r + 1) * width])}\n{EDGE_TASK}"
+            )
+        return prompts
+
+    def parse(self, answer) -> ParsedWeights:
+        """:func:`parse_weights`, cached by answer text (answers repeat: few distinct weight
+        vectors); the cached weights are read-only."""
+        p = self._parsed.get(answer) if isinstance(answer, str) else None
+        if p is None:
+            p = parse_weights(answer)
+            if isinstance(answer, str):
+                if p.weights is not None:
+                    p.weights.flags.writeable = False
+                if len(self._parsed) >= CACHE_SIZE:
+                    self._parsed.clear()
+                self._parsed[answer] = p
+        return p
+
