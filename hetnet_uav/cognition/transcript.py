@@ -21,6 +21,15 @@ call in the segments, measured); the active file stays below ``segment_bytes`` p
 step's records. Every record is kept, in order: :func:`read_transcript` reads the segments,
 then the active file. A transcript written before rotation (one plain file) reads the same.
 
+With ``background=True`` (the wrapper) the compression of a rotated segment runs on a
+helper thread (zlib releases the GIL), so the simulation does not wait for it; at most one
+runs at a time, and :meth:`TranscriptWriter.close` waits for it. Until it is done the
+plain segment is there and reads the same.
+
+Writing many records at once (:meth:`TranscriptWriter.write_lines`): the caller encodes
+them (:func:`json_line` is ``json.dumps(record, ensure_ascii=False)``; the wrapper builds the
+same text from templates) and one ``write`` takes them all.
+
 Rotation never loses or duplicates a record if killed: the active file is first *renamed*
 to the plain segment (atomic), then compressed to a temporary file that is renamed to the
 ``.gz`` name, and only then the plain segment is removed; a reader prefers the ``.gz`` of an
@@ -35,8 +44,10 @@ import json
 import math
 import os
 import re
+import threading
+from json.encoder import encode_basestring
 from pathlib import Path
-from typing import Iterator, Optional
+from typing import Iterator, Optional, Sequence
 
 TRANSCRIPT_NAME = "llm_transcript.jsonl"
 #: default rotation size of the active file [bytes] (``cognition.transcript_segment_mb``)
@@ -47,6 +58,50 @@ GZIP_LEVEL = 6  # level 9 saves ~2 % more at 2/3 of the speed (measured on a tra
 def prompt_hash(prompt: str) -> str:
     """SHA-256 hex digest of the prompt text (UTF-8)."""
     return hashlib.sha256(prompt.encode("utf-8")).hexdigest()
+
+
+_ENCODER = json.JSONEncoder(ensure_ascii=False)  # json.dumps(..., ensure_ascii=False), built once
+
+
+def json_line(record: dict) -> str:
+    """``json.dumps(record, ensure_ascii=False) + "\\n"``: one transcript line."""
+    return _ENCODER.encode(record) + "\n"
+
+
+def json_str(text: Optional[str]) -> str:
+    """A string (or None) as ``json.dumps(..., ensure_ascii=False)`` writes it."""
+    return "null" if text is None else encode_basestring(text)
+
+
+def json_float(x: float) -> str:
+    """A float as ``json.dumps`` writes it (``repr``; ``NaN``, ``Infinity``, ``-Infinity``)."""
+    if x != x:
+        return "NaN"
+    if x in (math.inf, -math.inf):
+        return "Infinity" if x > 0 else "-Infinity"
+    return float.__repr__(x)
+
+
+class PromptEncoder:
+    """Each prompt's JSON text (UTF-8 bytes, as in :func:`json_line`) and :func:`prompt_hash`,
+    fast for prompts that start with ``prefix``: the prefix's SHA-256 state and escaped bytes
+    are computed once (both are streaming: text ``prefix + rest`` is the prefix's part
+    followed by the rest's), and the rest is usually ASCII, cheap to encode (the edge
+    prompts' ``[Role]`` line holds "α", which makes the whole string a wider kind)."""
+
+    def __init__(self, prefix: str):
+        self.prefix, self._n = prefix, len(prefix)
+        self._sha = hashlib.sha256(prefix.encode("utf-8"))
+        self._json_prefix = encode_basestring(prefix)[:-1].encode("utf-8")  # opening quote, no closing one
+
+    def __call__(self, prompt: str) -> tuple[bytes, str]:
+        """``(json_str(prompt) as UTF-8, prompt_hash(prompt))``."""
+        if not prompt.startswith(self.prefix):
+            return encode_basestring(prompt).encode("utf-8"), prompt_hash(prompt)
+        rest = prompt[self._n:]
+        h = self._sha.copy()
+        h.update(rest.encode("utf-8"))
+        return self._json_prefix + encode_basestring(rest)[1:].encode("utf-8"), h.hexdigest()
 
 
 def _clean(x):
@@ -110,9 +165,13 @@ class TranscriptWriter:
     """
 
     def __init__(self, path: Optional[str | Path], keep_in_memory: bool = False, fast: bool = False,
-                 segment_bytes: Optional[int] = SEGMENT_BYTES):
-        """``fast=True``: the caller guarantees no NaN/inf floats (skips the clean-up pass)."""
+                 segment_bytes: Optional[int] = SEGMENT_BYTES, background: bool = False):
+        """``fast=True``: the caller guarantees no NaN/inf floats (skips the clean-up pass);
+        ``background=True``: rotated segments are compressed on a helper thread (module doc)."""
         self.fast = bool(fast)
+        self.background = bool(background)
+        self._compressing: Optional[threading.Thread] = None
+        self._compress_error: Optional[BaseException] = None
         self.path = Path(path) if path is not None else None
         self.keep = keep_in_memory or path is None
         self.segment_bytes = int(segment_bytes or 0)
@@ -130,10 +189,15 @@ class TranscriptWriter:
                 _compress_segment(plain)  # a rotation killed before its compression finished
             self._segments = max(done) + 1 if done else 0
 
+    @property
+    def has_file(self) -> bool:
+        """Records go to a file (else only to ``records``)."""
+        return self._fh is not None
+
     def write(self, record: dict, flush: bool = True) -> None:
         rec = record if self.fast else {k: _clean(v) for k, v in record.items()}
         if self._fh is not None:
-            line = (json.dumps(rec, ensure_ascii=False) + "\n").encode("utf-8")
+            line = json_line(rec).encode("utf-8")
             self._fh.write(line)
             self._bytes += len(line)
             if flush:
@@ -141,6 +205,20 @@ class TranscriptWriter:
         if self.keep:
             self.records.append(rec)
         self.count += 1
+
+    def write_lines(self, lines: Optional[Sequence[bytes]], records: Optional[Sequence[dict]] = None,
+                    count: Optional[int] = None) -> None:
+        """Append ``count`` records at once, not flushed: ``lines`` their encoded text (each
+        :func:`json_line` of its record as UTF-8, newline included; needed when :attr:`has_file`)
+        and ``records`` the dicts (needed when ``keep``). No clean-up pass (as ``fast``)."""
+        n = count if count is not None else len(lines if lines is not None else records)
+        if self._fh is not None:
+            data = b"".join(lines)
+            self._fh.write(data)
+            self._bytes += len(data)
+        if self.keep:
+            self.records.extend(records)
+        self.count += n
 
     def flush(self) -> None:
         """Flush, and rotate the active file when it has reached ``segment_bytes`` (whole records only)."""
@@ -156,11 +234,33 @@ class TranscriptWriter:
             return None
         self._fh.close()
         plain = segment_path(self.path, self._segments, compressed=False)
+        self.wait_compression()  # one compression at a time
         os.replace(self.path, plain)  # from here on every record is in a segment
         self._fh = open(self.path, "ab")
         self._bytes = 0
         self._segments += 1
-        return _compress_segment(plain)
+        if not self.background:
+            return _compress_segment(plain)
+        self._compressing = threading.Thread(
+            target=self._compress_quietly, args=(plain,), name="hetnet-transcript-gzip", daemon=True
+        )
+        self._compressing.start()
+        return plain.with_name(plain.name + ".gz")
+
+    def _compress_quietly(self, plain: Path) -> None:
+        try:
+            _compress_segment(plain)
+        except BaseException as exc:  # noqa: BLE001 - reported by wait_compression
+            self._compress_error = exc
+
+    def wait_compression(self) -> None:
+        """Wait for a background compression; re-raise its error (the plain segment stays)."""
+        if self._compressing is not None:
+            self._compressing.join()
+            self._compressing = None
+        if self._compress_error is not None:
+            exc, self._compress_error = self._compress_error, None
+            raise exc
 
     def position(self) -> dict:
         """Where the transcript stands (what a checkpoint records): ``segments`` rotated so far
@@ -172,6 +272,7 @@ class TranscriptWriter:
         if self._fh is not None:
             self._fh.close()
             self._fh = None
+        self.wait_compression()
 
 
 def rollback_transcript(path: str | Path, position: Optional[dict]) -> None:
