@@ -25,7 +25,11 @@ Latency modes:
 
 All requests of a tick are submitted at once and run concurrently on one background event
 loop (bounded by each backend's ``max_concurrency``); the simulation waits only when an
-answer is due and not back. Synchronous backends (rule, replay) answer inline.
+answer is due and not back. Synchronous backends (rule, replay) answer inline; in modeled
+mode a tick's calls to them go out as one :class:`TicketBatch` (``backend.complete_batch``,
+one object with columns instead of a :class:`Ticket` per call; their due steps do not
+depend on wall time) and come back as :class:`BatchResolution`, in the same order and at
+the same steps as one ticket per call would.
 
 :class:`CircuitBreaker` (one per network tier): after ``breaker_failures`` consecutive
 failed calls, or once ``breaker_wait_budget_s`` of wall time went into failing calls since
@@ -49,7 +53,7 @@ from typing import Optional
 
 import numpy as np
 
-from .backends.base import Completion, LLMBackend, Request
+from .backends.base import Completion, LLMBackend, Request, RequestBatch
 from .backends.replay import ReplayMissError
 
 STEP_TOLERANCE = 1e-9
@@ -222,6 +226,59 @@ class Resolution:
     step: int
 
 
+def with_wall_latency(c: Completion, wall_latency_s: float) -> Completion:
+    """``dataclasses.replace(c, wall_latency_s=...)`` without its field introspection (10x dearer)."""
+    return Completion(c.text, c.error, wall_latency_s, c.attempts, c.recorded_latency_s, c.recorded_delay_steps)
+
+
+def _as_batch(requests) -> RequestBatch:
+    """A list of requests of one tier and one simulated time as a :class:`RequestBatch`."""
+    requests = list(requests)
+    if not requests:
+        return RequestBatch("edge", [], [], 0.0)
+    r0 = requests[0]
+    if any((r.tier, r.sim_time_s, r.num_zones) != (r0.tier, r0.sim_time_s, r0.num_zones) for r in requests):
+        raise ValueError("a batch holds requests of one tier at one simulated time")
+    return RequestBatch(r0.tier, [r.caller for r in requests], [r.prompt for r in requests], r0.sim_time_s,
+                        r0.num_zones)
+
+
+@dataclass
+class TicketBatch:
+    """The calls of one tick to a synchronous backend, answered inline at submission.
+
+    Columns over the R calls, in submission order. Every answer came back when the batch
+    call returned, so each call's wall latency is the batch's ``wall_latency_s`` [s].
+    """
+
+    requests: RequestBatch  # (R,)
+    callers: np.ndarray  # (R,) int64
+    request_step: int
+    submit_wall_s: float
+    wall_latency_s: float
+    completions: list  # (R,) Completion; their own wall_latency_s is not used
+    due: np.ndarray  # (R,) int64, the step each answer takes effect
+    open: np.ndarray  # (R,) bool, fate not decided yet
+    stale: np.ndarray  # (R,) bool, the caller's flight ended (discard)
+
+    def ticket(self, i: int) -> Ticket:
+        """Call ``i`` as a :class:`Ticket` (the per-call paths: discarded, drained)."""
+        c = with_wall_latency(self.completions[i], self.wall_latency_s)
+        return Ticket(self.requests[i], self.request_step, self.submit_wall_s, completion=c,
+                      due_step=int(self.due[i]), stale=bool(self.stale[i]))
+
+
+@dataclass
+class BatchResolution:
+    """Calls ``pos`` (k,) of ``batch`` (submission order) decided at ``step``: those with
+    ``discarded[j]`` are ``discarded`` (stale), the others ``apply``."""
+
+    batch: TicketBatch
+    pos: np.ndarray
+    discarded: np.ndarray
+    step: int
+
+
 class CallScheduler:
     """Submits one tier's calls and decides, step by step, which answers take effect.
 
@@ -263,18 +320,69 @@ class CallScheduler:
         self._busy: set[int] = set()
         self._next_due = math.inf  # modeled mode: earliest due step of a pending call
         self._flagged = False  # some pending call is stale or late (resolve must look at it)
+        # synchronous backend, modeled latency: a tick's calls go out as one TicketBatch
+        self.batchable = not backend.is_async and mode == "modeled"
+        self.batches: list[TicketBatch] = []
+        self._batch_next_due = math.inf  # earliest due step of an open call of a batch
+        self._batch_flagged = False  # some open call of a batch is stale
         self.wait_wall_s = 0.0  # wall time the simulation spent waiting for answers
         self.fast_fail = False  # degraded tier: never block on an answer that is not back
 
     def busy(self, caller: int) -> bool:
-        return caller in self._busy
+        return caller in self._busy or any(bool((b.open & (b.callers == caller)).any()) for b in self.batches)
 
     def busy_mask(self, num_callers: int) -> np.ndarray:
         mask = np.zeros(num_callers, dtype=bool)
         if self._busy:
             ids = np.fromiter((c for c in self._busy if 0 <= c < num_callers), dtype=np.int64)
             mask[ids] = True
+        for b in self.batches:
+            ids = b.callers[b.open]
+            mask[ids[(ids >= 0) & (ids < num_callers)]] = True
         return mask
+
+    def _complete_one(self, req: Request) -> Completion:
+        """A synchronous backend's answer to one request; an exception becomes a failed completion."""
+        try:
+            return self.backend.complete(req)
+        except ReplayMissError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - never crash the run
+            return Completion(None, f"{type(exc).__name__}: {exc}")
+
+    def submit_batch(self, requests: RequestBatch, step: int) -> TicketBatch:
+        """Send all requests of this tick to the synchronous backend in one call (``batchable``).
+
+        ``backend.complete_batch`` answers them; if it raises, each request is asked alone
+        (:meth:`_complete_one`), so that a failing request fails by itself as with :meth:`submit`.
+        """
+        if not self.batchable:
+            raise RuntimeError("submit_batch needs a synchronous backend and latency_mode=modeled")
+        if not isinstance(requests, RequestBatch):
+            requests = _as_batch(requests)
+        t0 = time.perf_counter()
+        try:
+            comps = list(self.backend.complete_batch(requests))
+            if len(comps) != len(requests):
+                raise ValueError(f"complete_batch returned {len(comps)} answers for {len(requests)} requests")
+        except ReplayMissError:
+            raise
+        except Exception:  # noqa: BLE001 - retried call by call
+            comps = [self._complete_one(r) for r in requests]
+        wall = time.perf_counter() - t0
+        n, step = len(requests), int(step)
+        due = np.full(n, step + self.latency_steps, dtype=np.int64)
+        for i, c in enumerate(comps):
+            if c.recorded_delay_steps is not None:  # replay: as recorded
+                due[i] = step + int(c.recorded_delay_steps)
+        b = TicketBatch(
+            requests, np.asarray(requests.callers, dtype=np.int64).reshape(n), step, t0, wall,
+            comps, due, np.ones(n, dtype=bool), np.zeros(n, dtype=bool),
+        )
+        if n:
+            self.batches.append(b)
+            self._batch_next_due = min(self._batch_next_due, int(due.min()))
+        return b
 
     def submit(self, requests: list[Request], step: int) -> list[Ticket]:
         """Send all requests of this tick at once; returns their tickets."""
@@ -284,12 +392,7 @@ class CallScheduler:
             if self.backend.is_async:
                 t.future = self.loop.submit(self.backend.acomplete(req))
             else:
-                try:
-                    c = self.backend.complete(req)
-                except ReplayMissError:
-                    raise
-                except Exception as exc:  # noqa: BLE001 - never crash the run
-                    c = Completion(None, f"{type(exc).__name__}: {exc}")
+                c = self._complete_one(req)
                 t.completion = dataclasses.replace(c, wall_latency_s=time.perf_counter() - t.submit_wall_s)
             if t.completion is not None and t.completion.recorded_delay_steps is not None:
                 t.due_step = t.request_step + int(t.completion.recorded_delay_steps)  # replay: as recorded
@@ -317,16 +420,50 @@ class CallScheduler:
             if t.request.caller in callers:
                 t.stale = True
                 self._flagged = True
+        for b in self.batches:  # a few flights end per step: one comparison each beats np.isin
+            hit = np.zeros(b.callers.shape, dtype=bool)
+            for c in callers:
+                hit |= b.callers == c
+            hit &= b.open
+            if hit.any():
+                b.stale |= hit
+                self._batch_flagged = True
 
     def has_work(self, step: int) -> bool:
-        """Whether :meth:`resolve` at ``step`` may decide anything (O(1); False on most steps)."""
+        """Whether :meth:`resolve` or :meth:`resolve_batches` at ``step`` may decide anything
+        (O(1); False on most steps)."""
+        return self._tickets_have_work(step) or self._batches_have_work(step)
+
+    def _tickets_have_work(self, step: int) -> bool:
         if not self.pending:
             return False
         return not (self.mode == "modeled" and step < self._next_due and not self._flagged)
 
+    def _batches_have_work(self, step: int) -> bool:
+        return bool(self.batches) and (step >= self._batch_next_due or self._batch_flagged)
+
+    def resolve_batches(self, step: int) -> list[BatchResolution]:
+        """Calls of :meth:`submit_batch` whose fate is decided at ``step``: stale ones are
+        discarded at the first step after their flight ended, the others apply at their due step."""
+        if not self._batches_have_work(step):
+            return []
+        out, keep = [], []
+        for b in self.batches:
+            ready = b.open & (b.stale | (b.due <= step))
+            if ready.any():
+                pos = np.flatnonzero(ready)
+                out.append(BatchResolution(b, pos, b.stale[pos], step))
+                b.open[pos] = False
+            if b.open.any():
+                keep.append(b)
+        self.batches = keep
+        self._batch_flagged = any(bool((b.open & b.stale).any()) for b in keep)
+        self._batch_next_due = min((int(b.due[b.open].min()) for b in keep), default=math.inf)
+        return out
+
     def resolve(self, step: int) -> list[Resolution]:
-        """Calls whose fate is decided now that the environment is at ``step``."""
-        if not self.has_work(step):
+        """Calls (of :meth:`submit`) whose fate is decided now that the environment is at ``step``."""
+        if not self._tickets_have_work(step):
             return []
         out: list[Resolution] = []
         keep: list[Ticket] = []
@@ -410,5 +547,10 @@ class CallScheduler:
             if t.future is not None and not t.future.done():
                 t.future.cancel()
             out.append(Resolution(t, t.get(0.0) if t.done() else None, "unresolved", step))
+        for b in self.batches:
+            for i in np.flatnonzero(b.open).tolist():
+                t = b.ticket(i)
+                out.append(Resolution(t, t.completion, "unresolved", step))
         self.pending, self._busy, self._next_due, self._flagged = [], set(), math.inf, False
+        self.batches, self._batch_next_due, self._batch_flagged = [], math.inf, False
         return out

@@ -33,12 +33,28 @@ from typing import Any, Optional
 import numpy as np
 
 from .backends import make_backend
-from .backends.base import Request
+from .backends.base import Request, RequestBatch
 from .edge_agent import EdgeAgents
 from .haps_controller import HapsController
-from .prompts import DIRECTIVES
-from .scheduler import BackgroundLoop, CallScheduler, CircuitBreaker, Resolution, interval_steps
-from .transcript import SEGMENT_BYTES, TRANSCRIPT_NAME, TranscriptWriter, prompt_hash
+from .prompts import DIRECTIVES, EDGE_ROLE
+from .scheduler import (
+    BackgroundLoop,
+    BatchResolution,
+    CallScheduler,
+    CircuitBreaker,
+    Resolution,
+    interval_steps,
+)
+from .transcript import (
+    SEGMENT_BYTES,
+    TRANSCRIPT_NAME,
+    PromptEncoder,
+    TranscriptWriter,
+    json_float,
+    json_line,
+    json_str,
+    prompt_hash,
+)
 
 FAILURE_OUTCOMES = ("error", "late_dropped", "timeout")
 log = logging.getLogger("hetnet_uav.cognition")
@@ -51,10 +67,17 @@ class CognitiveSwarmEnv:
     :param cfg: root config (``method``, ``cognition``, ``llm``, ``scenario``, ``env``)
     :param run_dir: where ``llm_transcript.jsonl`` goes (None: kept in memory only)
     :param edge_backend, haps_backend: prebuilt backends instead of ``cfg.llm.*`` (tests)
+    :param batch_calls: a tick's edge calls to a synchronous backend (rule, replay) in
+        modeled latency go out, resolve and are recorded as one batch (same α, records and
+        replay as one call at a time, which ``False`` keeps; :mod:`.scheduler`)
     """
 
-    def __init__(self, env, cfg, run_dir: Optional[str | Path] = None, edge_backend=None, haps_backend=None):
+    def __init__(self, env, cfg, run_dir: Optional[str | Path] = None, edge_backend=None, haps_backend=None,
+                 batch_calls: bool = True):
         self.env, self.cfg = env, cfg
+        self.batch_calls = bool(batch_calls)
+        self._answer_json: dict[str, tuple] = {}  # answer text -> (parse, JSON of answer / parsed / outcome / failure)
+        self._edge_prompt_json = PromptEncoder(EDGE_ROLE + "\n")
         c = cfg.cognition
         self.edge_on, self.haps_on = bool(cfg.method.edge_llm), bool(cfg.method.haps_llm)
         self.num_uavs = int(env.num_uavs)
@@ -80,7 +103,7 @@ class CognitiveSwarmEnv:
         if run_dir is not None and bool(c.get("write_transcript", True)):
             path = Path(run_dir) / TRANSCRIPT_NAME
         segment_mb = float(c.get("transcript_segment_mb", SEGMENT_BYTES / 2**20) or 0.0)
-        self.transcript = TranscriptWriter(path, fast=True, segment_bytes=int(segment_mb * 2**20))
+        self.transcript = TranscriptWriter(path, fast=True, segment_bytes=int(segment_mb * 2**20), background=True)
         m = self.num_uavs
         # per-flight LLM counters (emitted with the finished UAV-episode)
         self.flight_calls = np.zeros(m, dtype=np.int64)
@@ -280,8 +303,8 @@ class CognitiveSwarmEnv:
         return (
             step % self.n_llm != 0
             and step % self.n_haps != 0
-            and not (self.edge_sched is not None and self.edge_sched.pending and self.edge_sched.has_work(step))
-            and not (self.haps_sched is not None and self.haps_sched.pending and self.haps_sched.has_work(step))
+            and not (self.edge_sched is not None and self.edge_sched.has_work(step))
+            and not (self.haps_sched is not None and self.haps_sched.has_work(step))
         )
 
     def _set_directives(self, codes) -> None:
@@ -324,8 +347,11 @@ class CognitiveSwarmEnv:
                 if n_send:
                     t_s = step * self.dt_s
                     send_idx = tick.idx[:n_send]
-                    reqs = [Request("edge", int(u), p, t_s) for u, p in zip(send_idx.tolist(), tick.prompts[:n_send])]
-                    self.edge_sched.submit(reqs, step)
+                    reqs = RequestBatch("edge", send_idx.tolist(), tick.prompts[:n_send], t_s)
+                    if self.batch_calls and self.edge_sched.batchable:
+                        self.edge_sched.submit_batch(reqs, step)
+                    else:
+                        self.edge_sched.submit(list(reqs), step)
                     self.flight_calls[send_idx] += 1
                     self.totals["edge_calls"] += len(reqs)
                     extra["llm_edge_calls"] = len(reqs)
@@ -351,6 +377,8 @@ class CognitiveSwarmEnv:
         if self.edge_sched is not None:
             self.edge_sched.fast_fail = self.edge_breaker.state == "open"
             self._apply_edge(self.edge_sched.resolve(step))
+            for br in self.edge_sched.resolve_batches(step):
+                self._apply_edge_batch(br)
         if self.haps_sched is not None:
             self.haps_sched.fast_fail = self.haps_breaker.state == "open"
             self._apply_haps(self.haps_sched.resolve(step))
@@ -369,14 +397,21 @@ class CognitiveSwarmEnv:
         """Tell the tier's breaker how a batch of resolved calls went: (ok, resolution, outcome) each."""
         if not outcomes:
             return
-        now = time.perf_counter()
         fails = [(r, o) for ok, r, o in outcomes if not ok]
+        self._feed_breaker_counts(breaker, len(outcomes) - len(fails), fails)
+
+    @staticmethod
+    def _feed_breaker_counts(breaker: CircuitBreaker, successes: int, fails: list) -> None:
+        """:meth:`_feed_breaker` from the number of successes and the failed (resolution, outcome) pairs."""
+        if not breaker.enabled or (successes == 0 and not fails):
+            return
+        now = time.perf_counter()
         wall = max((now - r.ticket.submit_wall_s for r, _ in fails), default=0.0)
         reason = ""
         if fails:
             r, o = fails[-1]
             reason = (r.completion.error if r.completion is not None and r.completion.error else None) or o
-        breaker.record(len(outcomes) - len(fails), len(fails), wall, reason)
+        breaker.record(successes, len(fails), wall, reason)
 
     def _apply_edge(self, resolutions: list[Resolution]) -> None:
         if not resolutions:
@@ -416,6 +451,115 @@ class CognitiveSwarmEnv:
             self.env.set_weights(np.asarray(ok_w), np.asarray(ok_idx, dtype=np.int64))
             self._applied_idx.extend(ok_idx)
             self.totals["edge_applied"] += len(ok_idx)
+
+    def _answer_info(self, text: str) -> tuple:
+        """(parse, JSON text of ``answer``, ``parsed``, ``outcome``, ``failure``) of an edge answer
+        as its record holds them (cached: answers repeat)."""
+        info = self._answer_json.get(text)
+        if info is None:
+            p = self.edge.parse(text)
+            parsed = "null" if p.weights is None else "[" + ", ".join(json_float(float(x)) for x in p.weights) + "]"
+            info = (p, json_str(text), parsed, json_str(p.status), "false" if p.ok else "true")
+            if len(self._answer_json) >= 4096:
+                self._answer_json.clear()
+            self._answer_json[text] = info
+        return info
+
+    def _apply_edge_batch(self, br: BatchResolution) -> None:
+        """:meth:`_apply_edge` for the calls of one batch decided at ``br.step``: the same counters,
+        weights (one ``env.set_weights``) and records, in submission order (one write)."""
+        b, step = br.batch, br.step
+        pos, disc = br.pos.tolist(), br.discarded.tolist()
+        lines = [] if self.transcript.has_file else None
+        dicts = [] if self.transcript.keep else None
+        line_of = None  # built at the first applied call (not for a step that only discards)
+        ok_idx, ok_w, fails, applied = [], [], [], []
+        for i, discarded in zip(pos, disc):
+            if discarded:
+                self.totals["discarded"] += 1
+                self._record_into(self._batch_resolution(b, i, "discarded", step), None, None, lines, dicts)
+                continue
+            c, u = b.completions[i], int(b.callers[i])
+            applied.append(u)
+            if c.text is not None:
+                info = self._answer_info(c.text)
+                p, outcome = info[0], info[0].status
+            else:
+                info, p, outcome = None, None, "error"
+            if p is not None and p.ok:
+                ok_idx.append(u)
+                ok_w.append(p.weights)
+            else:
+                fails.append((i, u, outcome))
+            if lines is not None:
+                if line_of is None:
+                    line_of = self._batch_line_maker(b, step)
+                lines.append(line_of(i, c, info))
+            if dicts is not None:
+                parsed = [float(x) for x in p.weights] if p is not None and p.ok else None
+                dicts.append(self._record_dict(self._batch_resolution(b, i, "apply", step), outcome, parsed))
+        self._count_batch_failures(b, step, fails, len(applied) - len(fails))
+        if applied:
+            np.add.at(self.flight_latency_sum_s, applied, (step - b.request_step) * self.dt_s)
+            np.add.at(self.flight_latency_n, applied, 1)
+        self.transcript.write_lines(lines, dicts, count=len(pos))
+        if ok_idx:
+            self.env.set_weights(np.asarray(ok_w), np.asarray(ok_idx, dtype=np.int64))
+            self._applied_idx.extend(ok_idx)
+            self.totals["edge_applied"] += len(ok_idx)
+
+    @staticmethod
+    def _batch_resolution(b, i: int, status: str, step: int) -> Resolution:
+        """Call ``i`` of batch ``b`` as a per-call :class:`Resolution` (the rare paths, and in-memory records)."""
+        t = b.ticket(i)
+        return Resolution(t, t.completion, status, step)
+
+    def _count_batch_failures(self, b, step: int, fails: list, successes: int) -> None:
+        """Failure counters, warnings and the breaker for a batch's failed calls ``(pos, caller, outcome)``."""
+        failed = []
+        for i, u, outcome in fails:
+            self.flight_failures[u] += 1
+            self.totals["edge_failures"] += 1
+            r = self._batch_resolution(b, i, "apply", step)
+            self._warn_failure("edge", r, outcome)
+            failed.append((r, outcome))
+        self._feed_breaker_counts(self.edge_breaker, successes, failed)
+
+    def _batch_line_maker(self, b, step: int):
+        """``line(i, completion, answer_info)``: the transcript line of applied call ``i`` of batch
+        ``b`` resolved at ``step``, the UTF-8 of ``json_line(self._record_dict(...))``."""
+        backend = self.edge_backend
+        enc = json_line  # constants through the encoder itself
+        head = (f'{{"session": {json_str(self.session)}, "reset": {int(self._resets)}, '
+                f'"tier": {json_str("edge")}, "caller": ')
+        mid = (f', "request_step": {b.request_step}, "resolved_step": {step}, "applied_step": {step}, '
+               f'"prompt": ')
+        wall = json_float(round(float(b.wall_latency_s), 6))
+        tail = (f', "sim_latency_s": {json_float(round(float((step - b.request_step) * self.dt_s), 9))}, '
+                f'"backend": {enc(getattr(backend, "name", None))[:-1]}, '
+                f'"model": {enc(getattr(backend, "model", None))[:-1]}, "attempts": ')
+
+        t = json_float(round(float(b.requests.sim_time_s), 9))
+        callers, prompts, encode_prompt = b.requests.callers, b.requests.prompts, self._edge_prompt_json
+
+        def line(i: int, c, info) -> str:
+            u, prompt = callers[i], prompts[i]
+            if info is None:  # no answer text: an error
+                answer, parsed, outcome, failure = "null", "null", '"error"', "true"
+            else:
+                _, answer, parsed, outcome, failure = info
+            name = '"HAPS"' if u < 0 else f'"UAV-{u}"'
+            attempts = c.attempts if type(c.attempts) is int else enc(c.attempts)[:-1]
+            prompt_json, sha = encode_prompt(prompt)
+            return (
+                f'{head}{u}, "caller_name": {name}, "sim_time_s": {t}{mid}'.encode("utf-8") + prompt_json + (
+                    f', "prompt_sha256": "{sha}", "answer": {answer}, "error": {json_str(c.error)}, '
+                    f'"parsed": {parsed}, "outcome": {outcome}, "failure": {failure}, "wall_latency_s": {wall}'
+                    f'{tail}{attempts}}}\n'
+                ).encode("utf-8")
+            )
+
+        return line
 
     def _warn_failure(self, tier: str, r: Resolution, outcome: str) -> None:
         """Log the 1st, 10th, 100th, ... failure of a tier (the run goes on, counting them)."""
@@ -463,6 +607,18 @@ class CognitiveSwarmEnv:
             self._record(r, outcome, parsed_names)
 
     def _record(self, r: Resolution, outcome: Optional[str], parsed) -> None:
+        self.transcript.write(self._record_dict(r, outcome, parsed), flush=False)  # flushed once per step, see _ticks
+
+    def _record_into(self, r: Resolution, outcome: Optional[str], parsed, lines, dicts) -> None:
+        """The record of ``r`` appended to ``lines`` (encoded) and / or ``dicts`` (either may be None)."""
+        rec = self._record_dict(r, outcome, parsed)
+        if lines is not None:
+            lines.append(json_line(rec).encode("utf-8"))
+        if dicts is not None:
+            dicts.append(rec)
+
+    def _record_dict(self, r: Resolution, outcome: Optional[str], parsed) -> dict:
+        """The transcript record of a decided call (fields: :mod:`.transcript`)."""
         t, c = r.ticket, r.completion
         req = t.request
         backend = self.edge_backend if req.tier == "edge" else self.haps_backend
@@ -494,7 +650,7 @@ class CognitiveSwarmEnv:
         if req.tier == "haps":
             hr = t.extra.get("haps_reward")
             rec["haps_reward"] = hr if hr is not None and math.isfinite(hr) else None
-        self.transcript.write(rec, flush=False)  # flushed once per step, see _ticks
+        return rec
 
     # ------------------------------------------------------------------ reporting
     def tier_stats(self) -> dict:
