@@ -208,10 +208,10 @@ class TranscriptWriter:
 
     def write_lines(self, lines: Optional[Sequence[bytes]], records: Optional[Sequence[dict]] = None,
                     count: Optional[int] = None) -> None:
-        """Append ``count`` records at once, not flushed: ``lines`` their encoded text (each
-        :func:`json_line` of its record as UTF-8, newline included; needed when :attr:`has_file`)
-        and ``records`` the dicts (needed when ``keep``). No clean-up pass (as ``fast``)."""
-        n = count if count is not None else len(lines if lines is not None else records)
+        """Append ``count`` records at once, not flushed: ``lines`` their encoded text (chunks whose
+        concatenation is each record's :func:`json_line` as UTF-8, newline included; needed when
+        :attr:`has_file`) and ``records`` the dicts (needed when ``keep``). No clean-up pass (as ``fast``)."""
+        n = count if count is not None else len(records if records is not None else lines)  # one chunk a line
         if self._fh is not None:
             data = b"".join(lines)
             self._fh.write(data)

@@ -474,29 +474,33 @@ class CognitiveSwarmEnv:
         dicts = [] if self.transcript.keep else None
         line_of = None  # built at the first applied call (not for a step that only discards)
         ok_idx, ok_w, fails, applied = [], [], [], []
+        callers, comps, answer_info = b.requests.callers, b.completions, self._answer_json.get
         for i, discarded in zip(pos, disc):
             if discarded:
                 self.totals["discarded"] += 1
                 self._record_into(self._batch_resolution(b, i, "discarded", step), None, None, lines, dicts)
                 continue
-            c, u = b.completions[i], int(b.callers[i])
+            c, u = comps[i], callers[i]
             applied.append(u)
-            if c.text is not None:
-                info = self._answer_info(c.text)
-                p, outcome = info[0], info[0].status
+            text = c.text
+            if text is not None:
+                info = answer_info(text) or self._answer_info(text)
+                p = info[0]
+                if p.weights is not None:
+                    ok_idx.append(u)
+                    ok_w.append(p.weights)
+                else:
+                    fails.append((i, u, p.status))
             else:
-                info, p, outcome = None, None, "error"
-            if p is not None and p.ok:
-                ok_idx.append(u)
-                ok_w.append(p.weights)
-            else:
-                fails.append((i, u, outcome))
+                info, p = None, None
+                fails.append((i, u, "error"))
             if lines is not None:
                 if line_of is None:
                     line_of = self._batch_line_maker(b, step)
-                lines.append(line_of(i, c, info))
+                line_of(i, c, info, lines)
             if dicts is not None:
-                parsed = [float(x) for x in p.weights] if p is not None and p.ok else None
+                parsed = None if p is None or p.weights is None else [float(x) for x in p.weights]
+                outcome = "error" if p is None else p.status
                 dicts.append(self._record_dict(self._batch_resolution(b, i, "apply", step), outcome, parsed))
         self._count_batch_failures(b, step, fails, len(applied) - len(fails))
         if applied:
@@ -526,8 +530,9 @@ class CognitiveSwarmEnv:
         self._feed_breaker_counts(self.edge_breaker, successes, failed)
 
     def _batch_line_maker(self, b, step: int):
-        """``line(i, completion, answer_info)``: the transcript line of applied call ``i`` of batch
-        ``b`` resolved at ``step``, the UTF-8 of ``json_line(self._record_dict(...))``."""
+        """``line(i, completion, answer_info, out)``: appends to ``out`` the transcript line of applied
+        call ``i`` of batch ``b`` resolved at ``step`` (the UTF-8 of ``json_line(self._record_dict(...))``)
+        in three chunks, joined by the one write."""
         backend = self.edge_backend
         enc = json_line  # constants through the encoder itself
         head = (f'{{"session": {json_str(self.session)}, "reset": {int(self._resets)}, '
@@ -542,7 +547,7 @@ class CognitiveSwarmEnv:
         t = json_float(round(float(b.requests.sim_time_s), 9))
         callers, prompts, encode_prompt = b.requests.callers, b.requests.prompts, self._edge_prompt_json
 
-        def line(i: int, c, info) -> str:
+        def line(i: int, c, info, out: list) -> None:
             u, prompt = callers[i], prompts[i]
             if info is None:  # no answer text: an error
                 answer, parsed, outcome, failure = "null", "null", '"error"', "true"
@@ -551,13 +556,13 @@ class CognitiveSwarmEnv:
             name = '"HAPS"' if u < 0 else f'"UAV-{u}"'
             attempts = c.attempts if type(c.attempts) is int else enc(c.attempts)[:-1]
             prompt_json, sha = encode_prompt(prompt)
-            return (
-                f'{head}{u}, "caller_name": {name}, "sim_time_s": {t}{mid}'.encode("utf-8") + prompt_json + (
-                    f', "prompt_sha256": "{sha}", "answer": {answer}, "error": {json_str(c.error)}, '
-                    f'"parsed": {parsed}, "outcome": {outcome}, "failure": {failure}, "wall_latency_s": {wall}'
-                    f'{tail}{attempts}}}\n'
-                ).encode("utf-8")
-            )
+            out.append(f'{head}{u}, "caller_name": {name}, "sim_time_s": {t}{mid}'.encode("utf-8"))
+            out.append(prompt_json)
+            out.append((
+                f', "prompt_sha256": "{sha}", "answer": {answer}, "error": {json_str(c.error)}, '
+                f'"parsed": {parsed}, "outcome": {outcome}, "failure": {failure}, "wall_latency_s": {wall}'
+                f'{tail}{attempts}}}\n'
+            ).encode("utf-8"))
 
         return line
 
