@@ -1,12 +1,17 @@
 """Benchmarks of the cognitive layer (``uav-hier bench llm``).
 
 - ``cognition_overhead`` (backend ``rule``): wall time the wrapper spends per control step
-  outside ``env.step`` (semantics, memory, prompts, rule answers, parsing, transcript),
-  as a percentage of the env step itself; target <= 10 % at M = 30. Policy: uniformly
-  random motion primitives (seeded), each UAV requesting its current serving node (uniform
-  random nodes would hand over nearly every step and put every link in Hand-over); both
-  ``trigger=threshold`` (default) and ``trigger=always`` (every UAV every T_LLM, the
-  worst case).
+  outside ``env.step`` (semantics, memory, prompts, rule answers, parsing, transcript,
+  scheduler), as a percentage of the env step itself; targets <= 10 % at M = 30 and
+  <= 15 % at M = 1000 (``threshold``). Policy: uniformly random motion primitives (seeded),
+  each UAV requesting its current serving node (uniform random nodes would hand over nearly
+  every step and put every link in Hand-over); both ``trigger=threshold`` (default) and
+  ``trigger=always`` (every UAV every T_LLM, the worst case). The transcript is written to
+  a temporary run directory, as in a run. At M = 1000 in the dense corridor nearly every UAV
+  is in a Warning zone, so ``threshold`` prompts ~all of them every tick: ~1000 calls per
+  T_LLM, which go out, resolve and are recorded as one batch (:mod:`.scheduler`); the cost
+  is then ~10 µs of Python per call (prompt, rule answer, transcript line) plus the
+  per-tick array work (docs/modeling/cognition.md, "Benchmark").
 - ``sim_speed`` (backend ``openai``): simulated seconds per wall-clock second against a
   local OpenAI-compatible server (started here) that answers after ``server_latency_s``
   (0.6 s), with ``trigger=always`` so all M UAVs prompt every T_LLM = 1 s, modeled latency
