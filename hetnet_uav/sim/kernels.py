@@ -18,20 +18,6 @@ INTEGRATE_BELOW_MPS = 1.0  # conditional integration of the velocity PI (see con
 
 
 @njit(cache=True, inline="always")
-def _insert_nearest(bd, bi, last, dd, j):
-    """Insert candidate ``j`` at distance ``dd`` into the sorted K-best lists ``bd`` / ``bi``
-    (ties to the lower index; a NaN distance never enters)."""
-    if dd < bd[last] or (dd == bd[last] and j < bi[last]):
-        q = last
-        while q > 0 and (dd < bd[q - 1] or (dd == bd[q - 1] and j < bi[q - 1])):
-            bd[q] = bd[q - 1]
-            bi[q] = bi[q - 1]
-            q -= 1
-        bd[q] = dd
-        bi[q] = j
-
-
-@njit(cache=True, inline="always")
 def _rotmat(qx, qy, qz, qw):  # pragma: no cover - compiled
     """Body -> world rotation matrix of a unit quaternion [x, y, z, w], row-major (9 floats)."""
     return (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw),
@@ -313,7 +299,14 @@ def _knn_scan(sp, order, s0, s1, i, px, py, pz, k, bi, bd):  # pragma: no cover 
         dy = sp[s, 1] - py
         dz = sp[s, 2] - pz
         dd = math.sqrt((dx * dx + dz * dz) + dy * dy)  # einsum's order: the numpy path's distances to the bit
-        _insert_nearest(bd, bi, last, dd, j)
+        if dd < bd[last] or (dd == bd[last] and j < bi[last]):
+            q = last
+            while q > 0 and (dd < bd[q - 1] or (dd == bd[q - 1] and j < bi[q - 1])):
+                bd[q] = bd[q - 1]
+                bi[q] = bi[q - 1]
+                q -= 1
+            bd[q] = dd
+            bi[q] = j
 
 
 @njit(cache=True)
@@ -393,7 +386,8 @@ def knn_update(pos, moved, nb_idx, nb_dist):  # pragma: no cover - compiled
         is_moved[moved[q]] = True
     bi = np.empty(k, dtype=np.int64)
     bd = np.empty(k)
-    last = k - 1
+    every = np.arange(m)
+    moved_pos = pos[moved]
     for i in range(m):
         again = is_moved[i]
         for q in range(k):
@@ -402,23 +396,14 @@ def knn_update(pos, moved, nb_idx, nb_dist):  # pragma: no cover - compiled
             bd[q] = nb_dist[i, q]
             if j >= 0 and is_moved[j]:
                 again = True
+        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
         if again:  # search all UAVs, ascending index (the brute-force order)
             for q in range(k):
                 bi[q] = -1
                 bd[q] = np.inf
-            cand_n = m
-        else:
-            cand_n = moved.shape[0]
-        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
-        for c in range(cand_n):
-            j = c if again else moved[c]
-            if j == i:
-                continue
-            dx = pos[j, 0] - px
-            dy = pos[j, 1] - py
-            dz = pos[j, 2] - pz
-            dd = math.sqrt((dx * dx + dz * dz) + dy * dy)  # einsum's order, as in knn_grid
-            _insert_nearest(bd, bi, last, dd, j)  # no-op for NaN
+            _knn_scan(pos, every, 0, m, i, px, py, pz, k, bi, bd)
+        else:  # offer only the moved UAVs, at their new positions
+            _knn_scan(moved_pos, moved, 0, moved.shape[0], i, px, py, pz, k, bi, bd)
         for q in range(k):
             nb_idx[i, q] = bi[q]
             nb_dist[i, q] = bd[q]
