@@ -410,6 +410,18 @@ def knn_update(pos, moved, nb_idx, nb_dist):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _record_pair(flags, pairs, n_pairs, i, j):  # pragma: no cover - compiled
+    """Flag UAVs i and j as too close and store the pair if ``pairs`` has room; returns the
+    pair count (called once per close pair, not per candidate, so the call costs nothing)."""
+    flags[i, 0] = True
+    flags[j, 0] = True
+    if n_pairs < pairs.shape[0]:
+        pairs[n_pairs, 0] = i
+        pairs[n_pairs, 1] = j
+    return n_pairs + 1
+
+
+@njit(cache=True)
 def separation_grid(pos, d_safe, flags, pairs):  # pragma: no cover - compiled
     """All pairs ``i < j`` closer than ``d_safe`` over a cell list of edge >= d_safe (a
     pair lies in adjacent cells). Sets ``flags[:, 0]``, writes the first ``len(pairs)`` pairs
@@ -419,7 +431,6 @@ def separation_grid(pos, d_safe, flags, pairs):  # pragma: no cover - compiled
     _, _, dims, start, order, cell = grid_build(pos, d_safe * (1.0 + 1e-9), 2 * m + 64)
     sp = sorted_positions(pos, order)
     nx, ny, nz = dims[0], dims[1], dims[2]
-    cap = pairs.shape[0]
     close = np.empty(m, dtype=np.int64)  # partners j > i of the current i
     n_pairs = 0
     for i in range(m):
@@ -451,13 +462,7 @@ def separation_grid(pos, d_safe, flags, pairs):  # pragma: no cover - compiled
                             close[q] = j
                             n_close += 1
         for q in range(n_close):
-            j = close[q]
-            flags[i, 0] = True
-            flags[j, 0] = True
-            if n_pairs < cap:
-                pairs[n_pairs, 0] = i
-                pairs[n_pairs, 1] = j
-            n_pairs += 1
+            n_pairs = _record_pair(flags, pairs, n_pairs, i, close[q])
     return n_pairs
 
 
@@ -527,7 +532,6 @@ def spaced_grid(pts, avoid, d_safe, ok):  # pragma: no cover - compiled
 def separation_brute(pos, d_safe, flags, pairs):  # pragma: no cover - compiled
     """:func:`separation_grid` by the O(M^2) loop over all pairs (faster for small M)."""
     m_n = pos.shape[0]
-    cap = pairs.shape[0]
     for m in range(m_n):
         flags[m, 0] = False
     n_pairs = 0
@@ -537,12 +541,7 @@ def separation_brute(pos, d_safe, flags, pairs):  # pragma: no cover - compiled
             dy = pos[i, 1] - pos[j, 1]
             dz = pos[i, 2] - pos[j, 2]
             if math.sqrt(dx * dx + dy * dy + dz * dz) < d_safe:
-                flags[i, 0] = True
-                flags[j, 0] = True
-                if n_pairs < cap:
-                    pairs[n_pairs, 0] = i
-                    pairs[n_pairs, 1] = j
-                n_pairs += 1
+                n_pairs = _record_pair(flags, pairs, n_pairs, i, j)
     return n_pairs
 
 
