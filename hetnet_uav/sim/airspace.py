@@ -12,7 +12,8 @@ In both, ``|target - spawn|`` is in ``[min_mission_distance_m, max_mission_dista
 points keep ``edge_margin_m`` from the lateral walls, spawns keep ``d_safe`` from each
 other and from ``avoid_pos_m`` (UAVs already flying), targets keep ``d_safe`` from each
 other and from ``avoid_target_m`` (unique targets), and no point lies inside an obstacle.
-Sampling is vectorized rejection in rounds (no per-UAV loop). The compiled form of the
+Sampling is vectorized rejection in rounds (no per-UAV loop), each round sized by the
+acceptance of the earlier ones. The compiled form of the
 event checks used by QuadSwarm is :func:`hetnet_uav.sim.kernels.events_kernel`.
 """
 
@@ -24,7 +25,19 @@ import numpy as np
 
 _MAX_ROUNDS = 200
 _MAX_STALLED_ROUNDS = 10  # rounds in a row that place nothing: give up
+_MAX_ROUND_CANDIDATES = 20_000  # per round (memory of the spacing check stays small)
 _DENSE_MAX_PAIRS = 256  # above this many candidate pairs the spacing check uses cell lists
+
+
+def _round_size(need: int, asked: int, accepted: int) -> int:
+    """Candidates to draw for ``need`` more missions: ``4 need + 8`` in the first round (what
+    one round fills in a sparse airspace), then sized by the acceptance seen so far, so that a
+    crowded corridor (a few % accepted at M = 3000) fills in about two rounds, not seven."""
+    base = 4 * need + 8
+    if asked == 0:
+        return base
+    rate = max(accepted / asked, 1.0 / 64.0)  # floor: a stalled round does not ask for millions
+    return max(base, min(int(1.5 * need / rate) + 8, _MAX_ROUND_CANDIDATES))
 
 
 class Airspace:
@@ -105,10 +118,12 @@ class Airspace:
     def _candidates(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``n`` spawn/target candidates satisfying region and distance (not spacing) rules."""
         lo, hi = self._lo, self._hi
-        spawn = rng.uniform(lo, hi, size=(n, 3))
+        # lo + (hi - lo) u is what Generator.uniform(lo, hi) computes, draw for draw (same
+        # numbers), without its per-call broadcasting cost
+        spawn = lo + (hi - lo) * rng.random((n, 3))
         if self.layout == "corridor":
-            target = rng.uniform(lo, hi, size=(n, 3))
-            lateral = np.linalg.norm(target[:, 1:] - spawn[:, 1:], axis=1)
+            target = lo + (hi - lo) * rng.random((n, 3))
+            lateral = np.sqrt((target[:, 1] - spawn[:, 1]) ** 2 + (target[:, 2] - spawn[:, 2]) ** 2)
             dist = rng.uniform(self.min_dist_m, self.max_dist_m, size=n)
             dx = np.sqrt(np.maximum(dist**2 - lateral**2, 0.0))
             east = rng.random(n) < 0.5
@@ -177,14 +192,16 @@ class Airspace:
         spawns, targets = np.zeros((0, 3)), np.zeros((0, 3))
         # many UAVs already flying: their cell lists are built once per call, not once per round
         grid_p, grid_t = self._avoid_grid(avoid_p, k), self._avoid_grid(avoid_t, k)
-        stalled = 0
+        stalled, asked, accepted = 0, 0, 0
         for _ in range(_MAX_ROUNDS):
             need = k - spawns.shape[0]
             if need <= 0 or stalled >= _MAX_STALLED_ROUNDS:
                 break
-            s, t = self._candidates(rng, 4 * need + 8)
+            n = _round_size(need, asked, accepted)
+            s, t = self._candidates(rng, n)
             ok = (self._spaced_split(s, avoid_p, grid_p, spawns)
                   & self._spaced_split(t, avoid_t, grid_t, targets))
+            asked, accepted = asked + n, accepted + int(ok.sum())
             # survivors are spaced from every earlier candidate, hence from each other; a
             # candidate rejected only because of an earlier rejected one is retried next round
             stalled = 0 if ok.any() else stalled + 1
