@@ -500,3 +500,45 @@ def test_handover_interruption_makes_wr_negative():
     assert s1.handover[0] and s1.rate_bps[0] == 0.0 and s1.wr_mbps[0] == pytest.approx(-5.0)
     s2 = net.step(pos, np.array([-1, -1]))
     assert s2.rate_bps[0] > 0 and s2.wr_mbps[0] == pytest.approx(s2.rate_bps[0] * 1e-6)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_cell_selection_equals_the_numpy_rounds(seed):
+    """``rsrp_with_room`` attach: the compiled rounds give the numpy rounds' nodes, with RSRP
+    ties (rounded to 3 dB), nodes filling up mid-round and more UAVs than free slots."""
+    rng = np.random.default_rng(seed)
+    fast, ref = (make_net(40, 4, [f"radio.use_numba={u}"]) for u in (True, False))
+    k = int(rng.integers(1, 40))
+    rsrp = np.round(rng.uniform(-100, -60, (k, 5)) / 3) * 3
+    load = rng.integers(0, 7, 5)  # quota 5: some nodes full or over
+    got = fast._best_nodes(10 ** (rsrp / 10), load, rsrp)
+    want = ref._best_nodes(10 ** (rsrp / 10), load, rsrp)
+    np.testing.assert_array_equal(got, want)
+    room = np.maximum(5 - load, 0)
+    if k <= room.sum():  # everyone finds a node with room, and no node takes more than its room
+        assert (np.bincount(got, minlength=5) <= room).all()
+
+
+@pytest.mark.parametrize("extra", [[], ["radio.interference_from=all"], ["radio.cross_tier_interference=true"]])
+def test_reset_uavs_reuses_unmoved_rows_to_the_bit(extra):
+    """After a respawn only the respawned rows' SINRs are recomputed (the others' powers and
+    the transmitting nodes are unchanged): the state equals a full recomputation exactly,
+    rates included (the loads changed)."""
+    def run(full):
+        net = make_net(60, 4, extra, seed=3)
+        rng = np.random.default_rng(1)
+        pos = rng.uniform([0, 0, 50], [1000, 1000, 250], (60, 3))
+        net.reset(pos)
+        for _ in range(5):
+            pos = np.clip(pos + rng.normal(0, 2, pos.shape), 0, [1000, 1000, 300])
+            net.step(pos, rng.integers(-1, net.num_nodes, 60))
+        pos = pos.copy()
+        pos[[3, 17, 40]] = rng.uniform([0, 0, 50], [1000, 1000, 250], (3, 3))
+        if full:
+            net._se_cache = None  # nothing to reuse: every row recomputed
+        return net.reset_uavs([3, 17, 40], pos)
+
+    a, b = run(False), run(True)
+    for f in ("serving", "load", "sinr_db", "rate_bps", "wr_mbps"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    assert a.throughput_bps == b.throughput_bps

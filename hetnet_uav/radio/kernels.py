@@ -73,31 +73,39 @@ def channel_step(pos, prev_pos, node_pos, haps_index, tx_minus_ref_db, tbs_patte
 
 @njit(cache=True)
 def sinr_rates(rx_mw, noise_mw, interferers, load, loaded_only, serving, bandwidth_hz, equal_share,
-               outage_frac, haps_index, haps_capacity_bps, penalty_mbps, handover,
-               sinr_db_out, rate_out, wr_out):  # pragma: no cover - compiled
+               outage_frac, haps_index, haps_capacity_bps, penalty_mbps, handover, recompute,
+               sinr_db_out, se_out, rate_out, wr_out):  # pragma: no cover - compiled
     """Eq. (1) for every pair, eq. (2) with sharing/outage/HAPS cap, eq. (3).
+
+    Rows with ``recompute[m]`` False keep the ``sinr_db_out`` row and the spectral efficiency
+    ``se_out[m]`` = log2(1 + SINR) [bit/s/Hz] of the serving node they hold (the caller's, from
+    an evaluation with the same received powers and transmitting nodes): only their rates are
+    recomputed, for the new loads and the HAPS cap.
 
     :return: (HAPS demand before the cap, HAPS backhaul after it, total throughput) [bit/s]
     """
     m_count, n_count = rx_mw.shape
     demand = 0.0
     for m in range(m_count):
-        for c in range(n_count):
-            interference = 0.0
-            for k in range(n_count):
-                w = interferers[k, c]
-                if w != 0.0 and (not loaded_only or load[k] > 0):
-                    interference += rx_mw[m, k] * w
-            sinr = rx_mw[m, c] / (noise_mw[c] + interference)
-            sinr_db_out[m, c] = 10.0 * math.log10(sinr)
-            if c == serving[m]:
-                rate = bandwidth_hz[c] * math.log2(1.0 + sinr)
-                if equal_share:
-                    rate /= load[c]
-                rate *= 1.0 - outage_frac[m]
-                rate_out[m] = rate
-        if serving[m] == haps_index:
-            demand += rate_out[m]
+        if recompute[m]:
+            for c in range(n_count):
+                interference = 0.0
+                for k in range(n_count):
+                    w = interferers[k, c]
+                    if w != 0.0 and (not loaded_only or load[k] > 0):
+                        interference += rx_mw[m, k] * w
+                sinr = rx_mw[m, c] / (noise_mw[c] + interference)
+                sinr_db_out[m, c] = 10.0 * math.log10(sinr)
+                if c == serving[m]:
+                    se_out[m] = math.log2(1.0 + sinr)
+        c = serving[m]
+        rate = bandwidth_hz[c] * se_out[m]
+        if equal_share:
+            rate /= load[c]
+        rate *= 1.0 - outage_frac[m]
+        rate_out[m] = rate
+        if c == haps_index:
+            demand += rate
     scale = 1.0
     backhaul = demand
     if demand > haps_capacity_bps:
@@ -164,3 +172,42 @@ def update_counters(handover, refused, serving, old, target, overload, uav_steps
         if overload[c] > 0:
             node_overload_steps[c] += 1
             node_overload_uav_steps[c] += overload[c]
+
+
+@njit(cache=True)
+def rows_equal_except(a, b, skip):  # pragma: no cover - compiled
+    """True if every row of ``a`` and ``b (M, D)`` outside the mask ``skip (M,)`` is equal
+    (``np.array_equal(a[~skip], b[~skip])``; NaN is unequal), without the copies."""
+    for m in range(a.shape[0]):
+        if skip[m]:
+            continue
+        for d in range(a.shape[1]):
+            if not (a[m, d] == b[m, d]):
+                return False
+    return True
+
+
+@njit(cache=True)
+def attach_with_room(pref, score, free, chosen):  # pragma: no cover - compiled
+    """Cell selection in rounds over preference rank (``ITNTN._best_nodes``): in round r every
+    UAV still open asks for its r-th node ``pref[:, r]``; node c admits ``free[c]`` of them,
+    highest ``score`` first (ties: lower row). ``chosen (k,)`` gets the node, or -1 if no node
+    had room; ``free`` is used up in place."""
+    k, n = pref.shape
+    for q in range(k):
+        chosen[q] = -1
+    for r in range(n):
+        for c in range(n):
+            while free[c] > 0:  # admit the best open candidate of node c, one at a time
+                best = -1
+                for q in range(k):
+                    if chosen[q] == -1 and pref[q, r] == c:
+                        if best < 0 or score[q, c] > score[best, c]:
+                            best = q
+                if best < 0:
+                    break
+                chosen[best] = -2 - c  # taken this round; written below (not open, not yet final)
+                free[c] -= 1
+        for q in range(k):
+            if chosen[q] <= -2:
+                chosen[q] = -2 - chosen[q]

@@ -163,6 +163,8 @@ class ITNTN:
         self._rx_mw: np.ndarray | None = None  # (M, N) faded received power [mW]
         self._outage_left_s = np.zeros(m)  # handover interruption still to come [s]
         self._outage_frac = np.zeros(m)  # share of the current step in outage
+        self._all_rows = np.ones(m, dtype=bool)
+        self._se_cache = None  # (sinr_db (M, N), se (M,) [bit/s/Hz], transmitting (N,)) of the last evaluation
 
     # ------------------------------------------------------------------ public API
     def reset(self, pos_m, seed: int | None = None) -> LinkState:
@@ -263,10 +265,12 @@ class ITNTN:
         idx = np.unique(np.asarray(idx, dtype=np.int64).ravel())
         if idx.size and (idx[0] < 0 or idx[-1] >= self.num_uavs):
             raise ValueError(f"reset_uavs: idx must be in [0, {self.num_uavs}), got {idx.tolist()}")
-        pos = self._check_positions(pos_m)
+        pos = self._checked_positions(pos_m)
         others = np.ones(self.num_uavs, dtype=bool)
         others[idx] = False
-        if self._rx_mw is not None and np.array_equal(pos[others], self._prev_pos_m[others]):
+        reuse = None
+        if self._rx_mw is not None and self._others_unmoved(pos, others):
+            reuse = ~others
             # the others did not move: only the k respawned rows are recomputed (O(k N), not O(M N))
             p_los, base_db, dist_db = self._geometry(pos[idx])
             self._los.reset_rows(idx, p_los, self.rng)
@@ -289,7 +293,7 @@ class ITNTN:
         handover, refused = self.last.handover.copy(), self.last.refused.copy()
         handover[idx] = False
         refused[idx] = False
-        self.last = self._evaluate(rsrp, rx_mw, handover, refused)
+        self.last = self._evaluate(rsrp, rx_mw, handover, refused, reuse)
         return self.last
 
     def set_override(self, forced=None, forbidden=None) -> None:
@@ -344,6 +348,21 @@ class ITNTN:
             f"{axis} = {pos[m, k]} > {size[k]} (scenario.airspace_size_m[{k}])"
         raise ValueError(f"pos_m[{m}] = {pos[m].tolist()} is outside the airspace "
                          f"[0, {size[0]}] x [0, {size[1]}] x [0, {size[2]}] m (UAV {m}): {bound}")
+
+    def _checked_positions(self, pos_m) -> np.ndarray:
+        """``_check_positions`` with the compiled test first (same errors)."""
+        pos = np.asarray(pos_m, dtype=float)
+        if (self._use_numba and pos.shape == (self.num_uavs, 3)
+                and kernels.first_invalid_position(pos, self.airspace_size_m) < 0):
+            return pos
+        return self._check_positions(pos)
+
+    def _others_unmoved(self, pos: np.ndarray, others: np.ndarray) -> bool:
+        """The UAVs ``others (M,) bool`` are where the last radio evaluation had them."""
+        prev = self._prev_pos_m
+        if self._use_numba and pos.flags.c_contiguous and prev.flags.c_contiguous:
+            return bool(kernels.rows_equal_except(pos, prev, ~others))
+        return bool(np.array_equal(pos[others], prev[others]))
 
     def _fast_checks(self, pos_m, requested):
         """Compiled fast path of ``_check_positions`` + ``_check_requests`` (same errors)."""
@@ -489,8 +508,12 @@ class ITNTN:
             return best
         k = score.shape[0]
         pref = np.argsort(-score, axis=1, kind="stable")
-        chosen = np.full(k, -1, dtype=np.int64)
         free = np.maximum(self.quota - load, 0)
+        if self._use_numba:
+            chosen = np.empty(k, dtype=np.int64)
+            kernels.attach_with_room(pref, np.ascontiguousarray(score), free.astype(np.int64), chosen)
+            return np.where(chosen < 0, best, chosen)
+        chosen = np.full(k, -1, dtype=np.int64)
         rows = np.arange(k)
         for r in range(self.num_nodes):  # rounds over preference rank, not over UAVs
             open_ = chosen < 0
@@ -503,17 +526,29 @@ class ITNTN:
         return np.where(chosen < 0, best, chosen)
 
     def _evaluate(self, rsrp: np.ndarray, rx_mw: np.ndarray, handover: np.ndarray,
-                  refused: np.ndarray) -> LinkState:
-        """SINR, rates (eq. 2) with sharing, outage and HAPS cap, WR (eq. 3), loads."""
+                  refused: np.ndarray, reuse: np.ndarray | None = None) -> LinkState:
+        """SINR, rates (eq. 2) with sharing, outage and HAPS cap, WR (eq. 3), loads.
+
+        ``reuse (M,) bool``: the rows whose received powers changed since the last evaluation
+        (compiled path): the others keep their SINRs if the same nodes transmit; every rate is
+        recomputed."""
         serving, n = self.serving, self.num_nodes
         load = np.bincount(serving, minlength=n)
         if self._use_numba:
             m = self.num_uavs
-            sinr_db, rate, wr = np.empty((m, n)), np.empty(m), np.empty(m)
+            rate, wr = np.empty(m), np.empty(m)
+            loaded_only = self._interference_from == "loaded"
+            prev = self._se_cache
+            if (reuse is not None and prev is not None
+                    and (not loaded_only or np.array_equal(load > 0, prev[2]))):
+                recompute, sinr_db, se = reuse, prev[0].copy(), prev[1].copy()  # same powers, same transmitters
+            else:
+                recompute, sinr_db, se = self._all_rows, np.empty((m, n)), np.empty(m)
             demand, backhaul, total = kernels.sinr_rates(
-                rx_mw, self._noise_mw, self._interferers, load, self._interference_from == "loaded", serving,
+                rx_mw, self._noise_mw, self._interferers, load, loaded_only, serving,
                 self.bandwidth_hz, self._equal_share, self._outage_frac, self.haps_index,
-                self.haps_capacity_bps, self.handover_penalty_mbps, handover, sinr_db, rate, wr)
+                self.haps_capacity_bps, self.handover_penalty_mbps, handover, recompute, sinr_db, se, rate, wr)
+            self._se_cache = (sinr_db, se, load > 0)
             return LinkState(
                 serving=serving.copy(), handover=handover, refused=refused, sinr_db=sinr_db, rsrp_dbm=rsrp,
                 rate_bps=rate, wr_mbps=wr, load=load, overload=np.maximum(load - self.quota, 0),
