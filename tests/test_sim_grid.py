@@ -185,7 +185,7 @@ def test_large_swarm_spawns_keep_d_safe():
 
 
 @pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize("m,k,n_moved", [(3, 4, 1), (80, 4, 1), (300, 4, 5), (200, 6, 30), (60, 1, 60)])
+@pytest.mark.parametrize("m,k,n_moved", [(3, 4, 1), (80, 4, 1), (300, 4, 5), (200, 6, 30), (60, 1, 60), (1000, 4, 17)])
 def test_knn_update_after_moves_equals_a_new_search(kind, m, k, n_moved):
     rng = np.random.default_rng(m + n_moved)
     pos = _swarm(kind, m, rng)

@@ -14,6 +14,10 @@ import math
 import numpy as np
 from numba import njit
 
+#: :func:`knn_update` searches its re-searched rows over a cell list beyond this many rows
+#: (a brute-force row costs M distances, a cell list about a few M once)
+_KNN_AGAIN_GRID_FACTOR = 8
+
 INTEGRATE_BELOW_MPS = 1.0  # conditional integration of the velocity PI (see control.py)
 
 
@@ -309,25 +313,75 @@ def _knn_scan(sp, order, s0, s1, i, px, py, pz, k, bi, bd):  # pragma: no cover 
             bi[q] = j
 
 
+@njit(cache=True, inline="always")
+def _grid_slack_m(lo, h, dims):  # pragma: no cover - compiled
+    """Slack [m] for the rounding of a cell index (a point may sit an ulp outside its cell)."""
+    return 1e-9 * h + 1e-15 * (max(np.abs(lo).max(), np.abs(hi_of(lo, h, dims)).max()))
+
+
+@njit(cache=True, inline="always")
+def _knn_rings(sp, order, start, lo, dims, h, slack_m, c, i, px, py, pz, k, bi, bd):  # pragma: no cover - compiled
+    """Offer UAV i's grid neighbours to ``bi`` / ``bd`` ring by ring around its cell ``c``,
+    until the K-th distance is below the distance from the UAV to the searched block's
+    nearest face that has cells beyond it (at least ``r h``; ``k > 0``)."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    iz = c % nz
+    iy = (c // nz) % ny
+    ix = c // (nz * ny)
+    # distances [m] from the UAV to its own cell's faces, low and high side per axis
+    fxl, fxh = px - (lo[0] + ix * h), (lo[0] + (ix + 1) * h) - px
+    fyl, fyh = py - (lo[1] + iy * h), (lo[1] + (iy + 1) * h) - py
+    fzl, fzh = pz - (lo[2] + iz * h), (lo[2] + (iz + 1) * h) - pz
+    for r in range(max(nx, max(ny, nz))):
+        for x in range(max(ix - r, 0), min(ix + r, nx - 1) + 1):
+            edge_x = x == ix - r or x == ix + r
+            for y in range(max(iy - r, 0), min(iy + r, ny - 1) + 1):
+                col = (x * ny + y) * nz
+                if edge_x or y == iy - r or y == iy + r:  # a whole z column of ring r: one run of order
+                    _knn_scan(sp, order, start[col + max(iz - r, 0)], start[col + min(iz + r, nz - 1) + 1],
+                              i, px, py, pz, k, bi, bd)
+                else:  # inside the ring only its two z faces (r > 0 here)
+                    if iz - r >= 0:
+                        cc = col + iz - r
+                        _knn_scan(sp, order, start[cc], start[cc + 1], i, px, py, pz, k, bi, bd)
+                    if iz + r < nz:
+                        cc = col + iz + r
+                        _knn_scan(sp, order, start[cc], start[cc + 1], i, px, py, pz, k, bi, bd)
+        # every unvisited cell lies beyond a face of the block (2r+1)^3 that has cells behind it
+        rh = r * h
+        bound = np.inf
+        if ix - r > 0:
+            bound = min(bound, fxl + rh)
+        if ix + r < nx - 1:
+            bound = min(bound, fxh + rh)
+        if iy - r > 0:
+            bound = min(bound, fyl + rh)
+        if iy + r < ny - 1:
+            bound = min(bound, fyh + rh)
+        if iz - r > 0:
+            bound = min(bound, fzl + rh)
+        if iz + r < nz - 1:
+            bound = min(bound, fzh + rh)
+        if bound == np.inf or bd[k - 1] < bound - slack_m:
+            break
+
+
 @njit(cache=True)
 def knn_grid(pos, k, nb_idx, nb_dist):  # pragma: no cover - compiled
     """The K nearest other UAVs of every UAV over a cell list, at any distance.
 
-    The grid has about two UAVs per cell of the swarm's bounding box (its edge follows the
+    The grid has about one UAV per cell of the swarm's bounding box (its edge follows the
     density, not the sensing range: in the congested corridor a 50 m cell holds hundreds of
     UAVs). Rings of cells around the UAV's cell are searched until the K-th distance is
-    below the ring's lower bound ``r h``. Same result as the brute-force insertion search:
+    below the distance to the searched block's nearest inner face (at least ``r h``). Same result as the brute-force insertion search:
     nearest first, ties to the lower index, ``-1`` / ``inf`` when fewer than K other
     (finite) UAVs exist, no neighbours for a row with a NaN / inf coordinate.
     Writes ``nb_idx (M, K)``, ``nb_dist (M, K)`` [m].
     """
     m = pos.shape[0]
-    lo, h, dims, start, order, cell = grid_build(pos, 1e-9, max(m // 2, 1))
+    lo, h, dims, start, order, cell = grid_build(pos, 1e-9, max(m, 1))
     sp = sorted_positions(pos, order)
-    nx, ny, nz = dims[0], dims[1], dims[2]
-    r_all = max(nx, max(ny, nz))
-    # slack for the rounding of a cell index (a point may sit an ulp outside its cell)
-    slack_m = 1e-9 * h + 1e-15 * (max(np.abs(lo).max(), np.abs(hi_of(lo, h, dims)).max()))
+    slack_m = _grid_slack_m(lo, h, dims)
     bi = np.empty(max(k, 1), dtype=np.int64)  # local lists: the compiler keeps them out of the output arrays
     bd = np.empty(max(k, 1))
     for i in range(m):  # rows with a NaN / inf coordinate (not in the grid) have no neighbours
@@ -340,29 +394,8 @@ def knn_grid(pos, k, nb_idx, nb_dist):  # pragma: no cover - compiled
         for q in range(k):
             bi[q] = -1
             bd[q] = np.inf
-        c = cell[i]
         if k > 0:
-            iz = c % nz
-            iy = (c // nz) % ny
-            ix = c // (nz * ny)
-            px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
-            for r in range(r_all):
-                for x in range(max(ix - r, 0), min(ix + r, nx - 1) + 1):
-                    edge_x = x == ix - r or x == ix + r
-                    for y in range(max(iy - r, 0), min(iy + r, ny - 1) + 1):
-                        col = (x * ny + y) * nz
-                        if edge_x or y == iy - r or y == iy + r:  # a whole z column of ring r: one run of order
-                            _knn_scan(sp, order, start[col + max(iz - r, 0)], start[col + min(iz + r, nz - 1) + 1],
-                                      i, px, py, pz, k, bi, bd)
-                        else:  # inside the ring only its two z faces (r > 0 here)
-                            if iz - r >= 0:
-                                cc = col + iz - r
-                                _knn_scan(sp, order, start[cc], start[cc + 1], i, px, py, pz, k, bi, bd)
-                            if iz + r < nz:
-                                cc = col + iz + r
-                                _knn_scan(sp, order, start[cc], start[cc + 1], i, px, py, pz, k, bi, bd)
-                if bd[k - 1] < r * h - slack_m:
-                    break  # every unvisited cell lies >= r h away
+            _knn_rings(sp, order, start, lo, dims, h, slack_m, cell[i], i, pos[i, 0], pos[i, 1], pos[i, 2], k, bi, bd)
         for q in range(k):
             nb_idx[i, q] = bi[q]
             nb_dist[i, q] = bd[q]
@@ -373,10 +406,13 @@ def knn_update(pos, moved, nb_idx, nb_dist):  # pragma: no cover - compiled
     """Bring the K-nearest lists ``nb_idx`` / ``nb_dist (M, K)`` of :func:`knn_grid` up to
     date after the UAVs ``moved (k,)`` (and only they) changed position, in place.
 
-    A row that listed a moved UAV, and every moved row, is searched again over all UAVs
-    (O(M) each); any other row's K nearest are its old K nearest plus the moved UAVs at
-    their new positions (its old list holds the K nearest of the unmoved UAVs), so only
-    those k candidates are offered. Same result as a new search: O(M k) instead of O(M).
+    A row that listed a moved UAV, and every moved row, is searched again: over all UAVs
+    (O(M) each) when they are few, over a new cell list (O(M) once, then O(1) each) when
+    their brute-force cost would exceed ``_KNN_AGAIN_GRID_FACTOR`` M (many respawns a step
+    in a crowded corridor: O(M k) would grow as M², since k grows with M). Any other row's
+    K nearest are its old K nearest plus the moved UAVs at their new positions (its old list
+    holds the K nearest of the unmoved UAVs), so only those k candidates are offered. Same
+    result as a new search.
     """
     m, k = nb_idx.shape
     if k == 0:
@@ -386,24 +422,51 @@ def knn_update(pos, moved, nb_idx, nb_dist):  # pragma: no cover - compiled
         is_moved[moved[q]] = True
     bi = np.empty(k, dtype=np.int64)
     bd = np.empty(k)
-    every = np.arange(m)
     moved_pos = pos[moved]
+    again_rows = np.empty(m, dtype=np.int64)
+    n_again = 0
     for i in range(m):
         again = is_moved[i]
         for q in range(k):
             j = nb_idx[i, q]
-            bi[q] = j
-            bd[q] = nb_dist[i, q]
             if j >= 0 and is_moved[j]:
                 again = True
-        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
-        if again:  # search all UAVs, ascending index (the brute-force order)
+        if again:
+            again_rows[n_again] = i
+            n_again += 1
+            continue
+        for q in range(k):
+            bi[q] = nb_idx[i, q]
+            bd[q] = nb_dist[i, q]
+        # offer only the moved UAVs, at their new positions
+        _knn_scan(moved_pos, moved, 0, moved.shape[0], i, pos[i, 0], pos[i, 1], pos[i, 2], k, bi, bd)
+        for q in range(k):
+            nb_idx[i, q] = bi[q]
+            nb_dist[i, q] = bd[q]
+    if n_again == 0:
+        return
+    if n_again > _KNN_AGAIN_GRID_FACTOR:  # n_again * M brute-force pairs > factor * M: a cell list
+        lo, h, dims, start, order, cell = grid_build(pos, 1e-9, max(m, 1))
+        sp = sorted_positions(pos, order)
+        slack_m = _grid_slack_m(lo, h, dims)
+        for a in range(n_again):
+            i = again_rows[a]
             for q in range(k):
                 bi[q] = -1
                 bd[q] = np.inf
-            _knn_scan(pos, every, 0, m, i, px, py, pz, k, bi, bd)
-        else:  # offer only the moved UAVs, at their new positions
-            _knn_scan(moved_pos, moved, 0, moved.shape[0], i, px, py, pz, k, bi, bd)
+            if cell[i] >= 0:  # a row with a NaN / inf coordinate has no neighbours
+                _knn_rings(sp, order, start, lo, dims, h, slack_m, cell[i], i, pos[i, 0], pos[i, 1], pos[i, 2], k, bi, bd)
+            for q in range(k):
+                nb_idx[i, q] = bi[q]
+                nb_dist[i, q] = bd[q]
+        return
+    every = np.arange(m)
+    for a in range(n_again):  # search all UAVs, ascending index (the brute-force order)
+        i = again_rows[a]
+        for q in range(k):
+            bi[q] = -1
+            bd[q] = np.inf
+        _knn_scan(pos, every, 0, m, i, pos[i, 0], pos[i, 1], pos[i, 2], k, bi, bd)
         for q in range(k):
             nb_idx[i, q] = bi[q]
             nb_dist[i, q] = bd[q]
