@@ -8,8 +8,8 @@ n_steps: 3                   # n-step vector returns (MONStepReplayBuffer), as d
 uav_transitions_per_gradient_step: 20  # the ddqn replay ratio (40 with the flat head: 0.10 reached at quick)
 q_head: factored             # Q(s, w) = V + A_mot(p) + A_tele(c), each in R^K (flat: one (35 x K) head)
 num_sample_weights: 4
-homotopy_initial: 0.0
-homotopy_final: 1.0
+homotopy_initial: 0.0         # lambda of (1 - lambda) L_A + lambda L_B; 0 throughout = the vector loss only (morl-baselines' default)
+homotopy_final: 0.0           # 1.0 from mid-training left Q(s, w') unfitted off w' and made the envelope max pick it (docs/modeling/learn.md)
 homotopy_fraction: 0.5
 double_q: true               # online network picks (a', w'), target network evaluates
 train_preferences: fixed     # act with alpha while training; updates still sample N_w preferences (sample: Yang et al.'s per-flight w)
