@@ -268,9 +268,9 @@ class ITNTN:
         pos = self._checked_positions(pos_m)
         others = np.ones(self.num_uavs, dtype=bool)
         others[idx] = False
-        reuse = None
+        changed_rows = None
         if self._rx_mw is not None and self._others_unmoved(pos, others):
-            reuse = ~others
+            changed_rows = ~others
             # the others did not move: only the k respawned rows are recomputed (O(k N), not O(M N))
             p_los, base_db, dist_db = self._geometry(pos[idx])
             self._los.reset_rows(idx, p_los, self.rng)
@@ -293,7 +293,7 @@ class ITNTN:
         handover, refused = self.last.handover.copy(), self.last.refused.copy()
         handover[idx] = False
         refused[idx] = False
-        self.last = self._evaluate(rsrp, rx_mw, handover, refused, reuse)
+        self.last = self._evaluate(rsrp, rx_mw, handover, refused, changed_rows)
         return self.last
 
     def set_override(self, forced=None, forbidden=None) -> None:
@@ -526,12 +526,12 @@ class ITNTN:
         return np.where(chosen < 0, best, chosen)
 
     def _evaluate(self, rsrp: np.ndarray, rx_mw: np.ndarray, handover: np.ndarray,
-                  refused: np.ndarray, reuse: np.ndarray | None = None) -> LinkState:
+                  refused: np.ndarray, changed_rows: np.ndarray | None = None) -> LinkState:
         """SINR, rates (eq. 2) with sharing, outage and HAPS cap, WR (eq. 3), loads.
 
-        ``reuse (M,) bool``: the rows whose received powers changed since the last evaluation
-        (compiled path): the others keep their SINRs if the same nodes transmit; every rate is
-        recomputed."""
+        ``changed_rows (M,) bool``: the only rows whose received powers changed since the last
+        evaluation (compiled path): the others keep their SINRs if the same nodes transmit;
+        every rate is recomputed. None: every row is recomputed."""
         serving, n = self.serving, self.num_nodes
         load = np.bincount(serving, minlength=n)
         if self._use_numba:
@@ -539,9 +539,9 @@ class ITNTN:
             rate, wr = np.empty(m), np.empty(m)
             loaded_only = self._interference_from == "loaded"
             prev = self._se_cache
-            if (reuse is not None and prev is not None
+            if (changed_rows is not None and prev is not None
                     and (not loaded_only or np.array_equal(load > 0, prev[2]))):
-                recompute, sinr_db, se = reuse, prev[0].copy(), prev[1].copy()  # same powers, same transmitters
+                recompute, sinr_db, se = changed_rows, prev[0].copy(), prev[1].copy()  # same transmitters
             else:
                 recompute, sinr_db, se = self._all_rows, np.empty((m, n)), np.empty(m)
             demand, backhaul, total = kernels.sinr_rates(
