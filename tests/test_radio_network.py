@@ -520,10 +520,21 @@ def test_compiled_cell_selection_equals_the_numpy_rounds(seed):
 
 
 @pytest.mark.parametrize("extra", [[], ["radio.interference_from=all"], ["radio.cross_tier_interference=true"]])
-def test_reset_uavs_reuses_unmoved_rows_to_the_bit(extra):
+def test_reset_uavs_reuses_unmoved_rows_to_the_bit(extra, monkeypatch):
     """After a respawn only the respawned rows' SINRs are recomputed (the others' powers and
     the transmitting nodes are unchanged): the state equals a full recomputation exactly,
     rates included (the loads changed)."""
+    from hetnet_uav.radio import kernels as radio_kernels
+
+    recomputed = []  # rows the kernel recomputed, per call
+    sinr_rates = radio_kernels.sinr_rates
+
+    def counting(*args):
+        recomputed.append(int(np.count_nonzero(args[13])))
+        return sinr_rates(*args)
+
+    monkeypatch.setattr(radio_kernels, "sinr_rates", counting)
+
     def run(full):
         net = make_net(60, 4, extra, seed=3)
         rng = np.random.default_rng(1)
@@ -538,7 +549,10 @@ def test_reset_uavs_reuses_unmoved_rows_to_the_bit(extra):
             net._se_cache = None  # nothing to reuse: every row recomputed
         return net.reset_uavs([3, 17, 40], pos)
 
-    a, b = run(False), run(True)
+    a = run(False)
+    assert recomputed[-1] == 3  # the reuse path ran: only the 3 respawned rows
+    b = run(True)
+    assert recomputed[-1] == 60
     for f in ("serving", "load", "sinr_db", "rate_bps", "wr_mbps"):
         assert np.array_equal(getattr(a, f), getattr(b, f)), f
     assert a.throughput_bps == b.throughput_bps
