@@ -106,6 +106,30 @@ def test_a_rotation_killed_before_compression_loses_and_repeats_nothing(tmp_path
     assert [r["caller"] for r in read_transcript(path)] == [i % 7 for i in range(7)]
 
 
+def test_a_segment_compressed_between_listing_and_reading_is_read_from_its_gz(tmp_path, monkeypatch):
+    """The writer's gzip thread may replace ``x.00000.jsonl`` by ``x.00000.jsonl.gz`` after a
+    reader listed the segments and before it opened them (a checkpoint reads the transcript
+    while the thread runs): the reader then reads the ``.gz``, and loses nothing."""
+    import hetnet_uav.cognition.transcript as transcript
+
+    path = tmp_path / "llm_transcript.jsonl"
+    w = TranscriptWriter(path, segment_bytes=0)
+    for i in range(6):
+        w.write(_rec(i))
+    w.close()
+    plain = segment_path(path, 0, compressed=False)
+    path.rename(plain)
+    listed = segments(path)
+    assert listed == [plain]  # listed before the compression ...
+    transcript._compress_segment(plain)  # ... which finishes before the open
+    assert not plain.exists()
+    monkeypatch.setattr(transcript, "segments", lambda _p: listed)
+    assert [r["caller"] for r in read_transcript(path)] == [i % 7 for i in range(6)]
+    plain.with_name(plain.name + ".gz").unlink()  # gone from both forms: a clear error, not an empty read
+    with pytest.raises(FileNotFoundError):
+        list(read_transcript(path))
+
+
 @pytest.mark.parametrize("rotations_after_checkpoint", [0, 1, 4])
 def test_rollback_cuts_back_to_the_checkpoint_across_rotations(tmp_path, rotations_after_checkpoint):
     path = tmp_path / "llm_transcript.jsonl"

@@ -304,6 +304,21 @@ def rollback_transcript(path: str | Path, position: Optional[dict]) -> None:
         os.truncate(path, keep_bytes)
 
 
+def _open_segment(f: Path):
+    """Open a transcript file for reading text. A plain segment that is gone was compressed
+    meanwhile by the writer's gzip thread (its ``.gz`` is renamed in before the plain file is
+    removed), so its ``.gz`` is read instead."""
+    if f.name.endswith(".gz"):
+        return gzip.open(f, "rt", encoding="utf-8")
+    try:
+        return open(f, "rt", encoding="utf-8")
+    except FileNotFoundError:
+        gz = f.with_name(f.name + ".gz")
+        if not gz.is_file():
+            raise
+        return gzip.open(gz, "rt", encoding="utf-8")
+
+
 def read_transcript(path: str | Path) -> Iterator[dict]:
     """Records of a transcript, oldest first: its rotated segments, then the active file
     ``path``. A path ending in ``.gz`` reads that one segment. A truncated last line (killed
@@ -314,8 +329,7 @@ def read_transcript(path: str | Path) -> Iterator[dict]:
     else:
         files = segments(path) + ([path] if path.is_file() else [])
     for f in files:
-        opener = gzip.open if f.name.endswith(".gz") else open
-        with opener(f, "rt", encoding="utf-8") as fh:
+        with _open_segment(f) as fh:
             for line in fh:
                 line = line.strip()
                 if not line:
