@@ -124,6 +124,26 @@ def test_observation_features_hand_computed(cfg, use_numba):
     assert o[1, col["rate_0"]] == pytest.approx(10 * math.log2(11) / 50, rel=1e-5)
 
 
+@pytest.mark.parametrize("use_numba", [True, False])
+def test_target_boundary_is_the_signed_distance_to_the_target_sphere(cfg, use_numba):
+    from omegaconf import OmegaConf
+
+    oc = OmegaConf.merge(cfg.env.observation, {"use_numba": use_numba, "target_boundary": True})
+    b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3, target_radius_m=10.0)
+    plain = ObservationBuilder(OmegaConf.merge(oc, {"target_boundary": False}), [1000.0, 1000.0, 300.0], 3)
+    assert b.obs_dim == plain.obs_dim + 1 and "target_edge" in b.feature_names()
+    x = _inputs()
+    # UAV 0: 500 m away -> (500 - 10) / 2 clipped to 5; UAV 3 at its target -> (0 - 10) / 2 = -5
+    x.target_m[1] = x.pos_m[1] + np.array([6.0, 8.0, 0.0])  # 10 m: on the sphere -> 0
+    x.target_m[2] = x.pos_m[2] + np.array([0.0, 0.0, -13.0])  # 13 m -> (13 - 10) / 2 = 1.5
+    o = b.build(x)
+    edge = o[:, b.feature_names().index("target_edge")]
+    assert edge.tolist() == pytest.approx([5.0, 0.0, 1.5, -5.0])
+    names = b.feature_names()
+    kept = [names.index(nm) for nm in plain.feature_names()]
+    np.testing.assert_array_equal(o[:, kept], plain.build(x))  # the other columns are unchanged
+
+
 def test_node_rates_cap_the_haps_and_need_the_rate_model(cfg):
     from omegaconf import OmegaConf
 

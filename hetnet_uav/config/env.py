@@ -29,6 +29,8 @@ class ObservationConfig:
     haps_directive: bool = True  # one-hot of the directive for the UAV's zone
     target_near: bool = True  # target relative position / target_near_scale_m, clipped (the approach)
     target_near_scale_m: float = bounded(20.0, gt=0.0)
+    target_boundary: bool = False  # (distance to target - target radius) / target_boundary_scale_m, clipped
+    target_boundary_scale_m: float = bounded(2.0, gt=0.0)
     node_rates: bool = False  # per-node rate at the current loads (B / n' log2(1 + SINR), HAPS capped) / rate_scale
     velocity_scale_mps: float = bounded(20.0, gt=0.0)
     rate_scale_mbps: float = bounded(50.0, gt=0.0)  # WR feature scale

@@ -71,7 +71,8 @@ class SwarmEnv:
 
         self.airspace_size_m = np.asarray(list(sc.airspace_size_m), dtype=np.float64)
         ec = cfg.env
-        self.obs_builder = ObservationBuilder(ec.observation, self.airspace_size_m, self.num_nodes)
+        self.obs_builder = ObservationBuilder(ec.observation, self.airspace_size_m, self.num_nodes,
+                                              float(cfg.scenario.target_radius_m))
         self.obs_dim = self.obs_builder.obs_dim
         if "node_rates" in self.obs_builder.slices:  # the only group that needs the node bandwidths
             self.obs_builder.set_rate_model(network.bandwidth_hz, self.haps_index, float(cfg.radio.haps.capacity_bps))

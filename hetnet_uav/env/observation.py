@@ -18,13 +18,16 @@ weights            3          alpha (on the simplex)
 haps_directive     3          one-hot of the directive (Idle, Offload, Recall) of the zone
 target_near        3          (x_target - x) / target_near_scale_m (20 m): the last metres of the
                               approach, which ``target`` squeezes into 0.01-wide features
+target_boundary    1          (distance to the target - target radius) / target_boundary_scale_m
+                              (2 m), clipped: the edge of the target sphere as one sign change
+                              (off by default; docs/modeling/learn.md, the quick-budget hover trap)
 node_rates         N          the rate the UAV would get on each node at the current loads,
                               B_c / n_c' log2(1 + SINR_c) (n_c' counting the UAV; HAPS at most
                               C_max / n_H'), / rate_scale: what SINR and load imply, in one number
 =================  =========  =====================================================
 
-``target_near`` and ``node_rates`` come last and are filled in numpy after either path (no kernel
-change).
+``target_near``, ``target_boundary`` and ``node_rates`` come last and are filled in numpy after
+either path (no kernel change).
 """
 
 from __future__ import annotations
@@ -35,7 +38,8 @@ import numpy as np
 
 GROUP_ORDER = (
     "own_state", "attitude", "target", "neighbours", "link",
-    "node_measurements", "node_loads", "weights", "haps_directive", "target_near", "node_rates",
+    "node_measurements", "node_loads", "weights", "haps_directive", "target_near", "target_boundary",
+    "node_rates",
 )
 _KERNEL_GROUPS = GROUP_ORDER[:9]  # the compiled kernel's groups, in its order
 
@@ -116,9 +120,10 @@ class ObservationBuilder:
     :param obs_cfg: ``env.observation`` config node.
     :param airspace_size_m: (3,) extent [m] of the airspace ``[0, X] x [0, Y] x [0, Z]``.
     :param num_nodes: N = B + 1.
+    :param target_radius_m: r_target, the radius of the target sphere (``target_boundary``).
     """
 
-    def __init__(self, obs_cfg, airspace_size_m, num_nodes: int):
+    def __init__(self, obs_cfg, airspace_size_m, num_nodes: int, target_radius_m: float = 10.0):
         self.cfg = obs_cfg
         self.size_m = np.asarray(airspace_size_m, dtype=np.float64)
         self.diag_m = float(np.linalg.norm(self.size_m))
@@ -138,9 +143,11 @@ class ObservationBuilder:
         widths = {
             "own_state": 6, "attitude": 7, "target": 4, "neighbours": 7 * self.k, "link": n + 1,
             "node_measurements": 2 * n, "node_loads": n, "weights": 3, "haps_directive": 3, "target_near": 3,
-            "node_rates": n,
+            "target_boundary": 1, "node_rates": n,
         }
         self.target_near_scale = float(obs_cfg.get("target_near_scale_m", 20.0))
+        self.target_boundary_scale = float(obs_cfg.get("target_boundary_scale_m", 2.0))
+        self.target_radius_m = float(target_radius_m)
         self.slices: dict[str, slice] = {}
         start = 0
         for g in GROUP_ORDER:
@@ -190,10 +197,15 @@ class ObservationBuilder:
 
     def _fill_target_near(self, x: ObservationInputs, out: np.ndarray) -> np.ndarray:
         """The numpy-filled columns (both paths): ``target_near`` (relative target /
-        target_near_scale_m) and ``node_rates`` (/ rate_scale), clipped."""
+        target_near_scale_m), ``target_boundary`` ((distance - target radius) /
+        target_boundary_scale_m) and ``node_rates`` (/ rate_scale), clipped."""
         if "target_near" in self.slices:
             rel = np.asarray(x.target_m, dtype=np.float64) - np.asarray(x.pos_m, dtype=np.float64)
             out[:, self.slices["target_near"]] = np.clip(rel * (1.0 / self.target_near_scale), -self.clip, self.clip)
+        if "target_boundary" in self.slices:
+            rel = np.asarray(x.target_m, dtype=np.float64) - np.asarray(x.pos_m, dtype=np.float64)
+            edge = (np.sqrt(np.einsum("ij,ij->i", rel, rel)) - self.target_radius_m) / self.target_boundary_scale
+            out[:, self.slices["target_boundary"].start] = np.clip(edge, -self.clip, self.clip)
         if "node_rates" in self.slices:
             if getattr(self, "_bandwidth_hz", None) is None:
                 raise ValueError("env.observation.node_rates needs the node bandwidths: call set_rate_model first")
@@ -296,6 +308,7 @@ class ObservationBuilder:
             "weights": ["alpha_1", "alpha_2", "alpha_3"],
             "haps_directive": ["dir_idle", "dir_offload", "dir_recall"],
             "target_near": ["tx_near", "ty_near", "tz_near"],
+            "target_boundary": ["target_edge"],
             "node_rates": [f"rate_{c}" for c in range(n)],
         }
         return [nm for g in self.slices for nm in names[g]]

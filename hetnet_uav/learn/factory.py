@@ -134,7 +134,7 @@ def configure_acting(model, cfg, env=None) -> None:
         from hetnet_uav.env.observation import ObservationBuilder
 
         builder = ObservationBuilder(cfg.env.observation, list(cfg.scenario.airspace_size_m),
-                                     int(cfg.scenario.num_tbs) + 1)
+                                     int(cfg.scenario.num_tbs) + 1, float(cfg.scenario.target_radius_m))
     model.shield = make_shield(cfg, builder)
     model.shielded_target = bool(cfg.learner.get("shield", {}).get("shielded_target", True))
     model.tele_hysteresis = float(cfg.learner.get("tele_hysteresis", 0.0))
