@@ -111,3 +111,39 @@ def test_envelope_node_hysteresis_keeps_the_serving_node():
     assert model.policy.greedy_actions(obs, w, serving, 0.2).tolist() == [3, 3]
     assert model.policy.greedy_actions(obs, w, serving, 0.5).tolist() == [2, 3]
     assert model.policy.greedy_actions(obs, w).tolist() == [3, 3]
+
+
+def test_ddqn_node_hysteresis_scales_with_alpha2_when_asked():
+    """DDQN's A3-like offset h on A_tele: in Q units by default; with ``tele_hysteresis_scale=alpha2``
+    it is ``h * alpha2 / alpha2_ref`` per UAV, since A_tele is alpha2 times the network advantage."""
+    from hetnet_uav.learn.ddqn import DoubleDQN
+
+    model = DoubleDQN("MlpPolicy", ToyVecEnv(2), learning_starts=0, buffer_size=100, seed=0,
+                      policy_kwargs=dict(net_arch=[8], action_factors=(2, 2)))
+
+    def fake_heads(obs):  # node 1 ahead of node 0 by 0.3 [Q units]; primitive 1 best
+        b = obs.shape[0]
+        return th.zeros(b, 1), th.tensor([[0.0, 1.0]]).expand(b, -1), th.tensor([[0.0, 0.3]]).expand(b, -1)
+
+    model.q_net.heads = fake_heads
+    model.tele_hysteresis = 0.2
+    model.serving_obs_slice = (0, 2)  # o[0:2]: serving one-hot (both UAVs on node 0); o[2]: alpha2
+    obs = np.array([[1.0, 0.0, 0.1], [1.0, 0.0, 0.25]], np.float32)
+    # Q units: gap 0.3 > 0.2 for both -> node 1 (action 1 * 2 + 1 = 3)
+    assert model.greedy_actions(obs).tolist() == [3, 3]
+    # alpha2 scale with alpha2_ref = 0.1: h = 0.2 (UAV 0) hands over; h = 0.2 * 2.5 = 0.5 (UAV 1) stays
+    model.tele_hysteresis_alpha2 = (2, 0.1)
+    assert model.greedy_actions(obs).tolist() == [3, 2]
+
+
+def test_alpha2_hysteresis_scale_is_read_from_the_config():
+    from hetnet_uav.config import compose
+    from hetnet_uav.learn.ddqn import DoubleDQN
+    from hetnet_uav.learn.factory import configure_acting
+
+    model = DoubleDQN("MlpPolicy", ToyVecEnv(1), learning_starts=0, buffer_size=100, seed=0)
+    configure_acting(model, compose(["method=hier_llm", "learner.tele_hysteresis_scale=alpha2"]))
+    col, ref = model.tele_hysteresis_alpha2
+    assert ref == pytest.approx(0.1 / 1.3)  # Table I's alpha (1, 0.1, 0.2) normalized
+    configure_acting(model, compose(["method=hier_llm"]))  # default q: Q units
+    assert getattr(model, "tele_hysteresis_alpha2") is None

@@ -124,6 +124,9 @@ class DoubleDQN(ShieldMixin, TargetSyncMixin, DQN):
     tele_hysteresis: float = 0.0
     #: ``(start, N)``: where the serving node's one-hot sits in the observation (set by learn.factory)
     serving_obs_slice: tuple[int, int] | None = None
+    #: ``(column, alpha2_ref)``: with it the offset is ``h * alpha2 / alpha2_ref`` per UAV, i.e. fixed in
+    #: units of the network objective when the edge tier changes alpha (``learner.tele_hysteresis_scale``)
+    tele_hysteresis_alpha2: tuple[int, float] | None = None
 
     def greedy_actions(self, observation) -> np.ndarray:
         """``argmax_a Q_online(s, a)`` for ``observation (n, D)`` or ``(D,)`` (fast path of SB3's predict).
@@ -142,7 +145,11 @@ class DoubleDQN(ShieldMixin, TargetSyncMixin, DQN):
                 serving = x[:, start:start + n].argmax(dim=1, keepdim=True)
                 best = a_tele.argmax(dim=1, keepdim=True)
                 gap = a_tele.gather(1, best) - a_tele.gather(1, serving)
-                node = th.where(gap > self.tele_hysteresis, best, serving)
+                h = self.tele_hysteresis
+                if self.tele_hysteresis_alpha2 is not None:  # A_tele scales with alpha2: so does the offset
+                    col, ref = self.tele_hysteresis_alpha2
+                    h = h * x[:, col:col + 1] / ref
+                node = th.where(gap > h, best, serving)
                 action = (a_mot.argmax(dim=1, keepdim=True) * n + node).squeeze(1).cpu().numpy()
             else:
                 action = self.q_net(x).argmax(dim=1).cpu().numpy()

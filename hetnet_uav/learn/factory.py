@@ -140,6 +140,15 @@ def configure_acting(model, cfg, env=None) -> None:
     model.tele_hysteresis = float(cfg.learner.get("tele_hysteresis", 0.0))
     link = builder.slices.get("link")
     model.serving_obs_slice = (int(link.start), int(builder.num_nodes)) if link is not None else None
+    scale = str(cfg.learner.get("tele_hysteresis_scale", "q"))
+    if scale not in ("q", "alpha2"):
+        raise ValueError(f"learner.tele_hysteresis_scale={scale!r}; allowed: q, alpha2")
+    weights = builder.slices.get("weights")
+    model.tele_hysteresis_alpha2 = None
+    if scale == "alpha2" and weights is not None:
+        from hetnet_uav.env.reward import RewardModel
+
+        model.tele_hysteresis_alpha2 = (int(weights.start) + 1, float(RewardModel(cfg.env.reward).default_alpha[1]))
 
 
 def make_shield(cfg, obs_builder) -> SeparationShield | None:
