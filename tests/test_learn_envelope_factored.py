@@ -147,3 +147,6 @@ def test_alpha2_hysteresis_scale_is_read_from_the_config():
     assert ref == pytest.approx(0.1 / 1.3)  # Table I's alpha (1, 0.1, 0.2) normalized
     configure_acting(model, compose(["method=hier_llm"]))  # default q: Q units
     assert getattr(model, "tele_hysteresis_alpha2") is None
+    with pytest.raises(ValueError, match="env.observation.weights"):
+        configure_acting(model, compose(["method=hier_llm", "learner.tele_hysteresis_scale=alpha2",
+                                         "env.observation.weights=false"]))

@@ -32,7 +32,7 @@ class LearnerConfig:
     n_steps: int = bounded(1, ge=1, le=100)  # n-step returns (ddqn; SB3's n-step replay)
     q_head: str = bounded("flat", choices=["flat", "factored"])  # ddqn: V + A_mot(p) + A_tele(c), or one flat head
     tele_hysteresis: float = bounded(0.0, ge=0.0)  # factored ddqn: leave the serving node only for A_tele gain > this
-    tele_hysteresis_scale: str = bounded("q", choices=["q", "alpha2"])  # alpha2: the offset x alpha2 / default alpha2 (edge tier)
+    tele_hysteresis_scale: str = bounded("q", choices=["q", "alpha2"])  # factored ddqn; alpha2: the offset x alpha2 / default alpha2 (edge tier)
     shield: ShieldConfig = field(default_factory=ShieldConfig)  # separation shield on every action taken
     buffer_size: int = bounded(ge=1)
     batch_size: int = bounded(ge=1)

@@ -199,11 +199,11 @@ class ObservationBuilder:
         """The numpy-filled columns (both paths): ``target_near`` (relative target /
         target_near_scale_m), ``target_boundary`` ((distance - target radius) /
         target_boundary_scale_m) and ``node_rates`` (/ rate_scale), clipped."""
-        if "target_near" in self.slices:
+        if "target_near" in self.slices or "target_boundary" in self.slices:
             rel = np.asarray(x.target_m, dtype=np.float64) - np.asarray(x.pos_m, dtype=np.float64)
+        if "target_near" in self.slices:
             out[:, self.slices["target_near"]] = np.clip(rel * (1.0 / self.target_near_scale), -self.clip, self.clip)
         if "target_boundary" in self.slices:
-            rel = np.asarray(x.target_m, dtype=np.float64) - np.asarray(x.pos_m, dtype=np.float64)
             edge = (np.sqrt(np.einsum("ij,ij->i", rel, rel)) - self.target_radius_m) / self.target_boundary_scale
             out[:, self.slices["target_boundary"].start] = np.clip(edge, -self.clip, self.clip)
         if "node_rates" in self.slices:

@@ -145,7 +145,10 @@ def configure_acting(model, cfg, env=None) -> None:
         raise ValueError(f"learner.tele_hysteresis_scale={scale!r}; allowed: q, alpha2")
     weights = builder.slices.get("weights")
     model.tele_hysteresis_alpha2 = None
-    if scale == "alpha2" and weights is not None:
+    if scale == "alpha2":
+        if weights is None:
+            raise ValueError("learner.tele_hysteresis_scale=alpha2 reads alpha2 from the observation: "
+                             "it needs env.observation.weights=true")
         from hetnet_uav.env.reward import RewardModel
 
         model.tele_hysteresis_alpha2 = (int(weights.start) + 1, float(RewardModel(cfg.env.reward).default_alpha[1]))
