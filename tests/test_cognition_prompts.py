@@ -110,18 +110,18 @@ def test_rule_edge_mapping_reads_the_prompt():
         return rule.answer(p)
 
     assert ask(APPROACHING, 3, CRITICAL, STABLE) == "[0.1, 0.05, 0.85]"
-    assert ask(FAR, 3, WARNING, HANDOVER) == "[0.2, 0.1, 0.7]"
+    assert ask(FAR, 3, WARNING, HANDOVER) == "[0.6, 0.1, 0.3]"
     assert ask(FAR, -1, SAFE, HANDOVER) == "[0.6, 0.25, 0.15]"
     assert ask(NEAR, -1, SAFE, DEGRADED) == "[0.6, 0.25, 0.15]"
     assert ask(NEAR, -1, SAFE, STABLE) == "[0.8, 0.05, 0.15]"
     assert ask(FAR, -1, SAFE, STABLE) == "[0.77, 0.08, 0.15]"
-    # matching examples (Warning, Stable) average to (0.4, 0.1, 0.5); 0.5 blend with (0.2, 0.1, 0.7)
+    # matching examples (Warning, Stable) average to (0.4, 0.1, 0.5); 0.5 blend with (0.6, 0.1, 0.3)
     ex = [
         (WARNING, STABLE, (0.3, 0.1, 0.6)),
         (WARNING, STABLE, (0.5, 0.1, 0.4)),
         (SAFE, STABLE, (1.0, 0.0, 0.0)),
     ]
-    expected = 0.5 * np.array([0.2, 0.1, 0.7]) + 0.5 * np.array([0.4, 0.1, 0.5])
+    expected = 0.5 * np.array([0.6, 0.1, 0.3]) + 0.5 * np.array([0.4, 0.1, 0.5])
     got = np.array([float(x) for x in ask(FAR, 3, WARNING, STABLE, ex).strip("[]").split(",")])
     np.testing.assert_allclose(got, expected, atol=0.005)
     assert rule.answer("free text without a state") == "I cannot read the current state."
@@ -153,7 +153,7 @@ def test_haps_prompt_and_rule_thresholds():
 
 
 def test_haps_breach_rule_acts_only_on_exceeded_quotas():
-    assert RuleHapsBackend().rule == "near_quota"  # the default
+    assert RuleHapsBackend().rule == "breach"  # the default
     rule = RuleHapsBackend(rule="breach")
     # 4/5 and 5/5 breach nothing: Idle everywhere (near_quota would offload Z1 and Z2)
     p = build_haps_prompt(["TBS-1", "TBS-2", "TBS-3", "HAPS"], [5, 4, 1, 2], [5] * 4, 42e6, 100e6,

@@ -15,7 +15,7 @@ transit otherwise; reliability never outweighs transit when the UAV is safe (rai
 neighbour zone          link                        weights
 =====================  ==========================  =====================
 Critical                any                         (0.1, 0.05, 0.85)
-Warning                 any                         (0.2, 0.1, 0.7)  (the paper's example)
+Warning                 any                         (0.6, 0.1, 0.3)  (safety doubled; see below)
 Safe                    Hand-over                   (0.6, 0.25, 0.15)
 Safe                    Degraded                    (0.6, 0.25, 0.15)
 Safe                    Stable, target Near         (0.8, 0.05, 0.15)
@@ -23,19 +23,25 @@ Safe                    Stable, target Approaching  (0.77, 0.08, 0.15)  (≈ Tab
 Safe                    Stable, target Far          (0.77, 0.08, 0.15)
 =====================  ==========================  =====================
 
+The Warning row was the paper's example (0.2, 0.1, 0.7). With the shield on, no policy
+collides, and on validation seeds 2000-2002 that row cost the ``train=paper`` hier_llm policy
+(seed 0, edge tier only) 26.8 -> 32.9 Mbps and 0.0146 -> 0.0075 handovers per step against
+the default alpha in the Warning zone (a quarter of all UAV-steps in the corridor); (0.6, 0.1,
+0.3) still doubles the safety weight (docs/modeling/cognition.md).
+
 Few-shot examples whose (neighbour, link) descriptors equal the current ones are averaged
 and blended in: ``w = (1 - β) w_table + β mean(w_examples)`` with β = ``rule_example_blend``.
 The answer is ``[w1, w2, w3]`` with two decimals.
 
 HAPS rules, from the prompt's load numbers (``cognition.haps_rule``):
 
-- ``near_quota`` (default; the paper: "if n_c is close to Q_c"), f =
+- ``near_quota`` (the paper: "if n_c is close to Q_c"), f =
   ``cognition.haps_near_quota_fraction``: the HAPS is *congested* when its load n_H >= Q_H or
   its backhaul in use >= f·C_max; a TBS is *near quota* when n_c >= f·Q_c. Zone z of TBS c:
   **Offload** when c is near quota, the zone holds UAVs and some other node is not near
   quota; **Recall** when the HAPS is congested, c is not near quota and the zone holds UAVs;
   **Idle** otherwise.
-- ``breach``: act only once a quota is exceeded. Zone z of TBS c: **Offload** when
+- ``breach`` (default): act only once a quota is exceeded. Zone z of TBS c: **Offload** when
   n_c > Q_c, the zone holds UAVs and some other node has room (n < Q); **Recall** when the
   HAPS is over quota (n_H > Q_H), c has room and the zone holds UAVs; **Idle** otherwise.
 
@@ -69,7 +75,7 @@ _ZONES = re.compile(r"UAVs per zone: ([^\n]*)\.")
 
 EDGE_TABLE = {  # (neighbour zone, link, target) -> weights; None = any
     ("Critical", None, None): (0.1, 0.05, 0.85),
-    ("Warning", None, None): (0.2, 0.1, 0.7),
+    ("Warning", None, None): (0.6, 0.1, 0.3),
     ("Safe", "Hand-over", None): (0.6, 0.25, 0.15),
     ("Safe", "Degraded", None): (0.6, 0.25, 0.15),
     ("Safe", "Stable", "Near"): (0.8, 0.05, 0.15),
@@ -181,7 +187,7 @@ class RuleHapsBackend(LLMBackend):
 
     RULES = ("near_quota", "breach")
 
-    def __init__(self, near_quota_fraction: float = 0.8, model: str = "rule-haps", rule: str = "near_quota"):
+    def __init__(self, near_quota_fraction: float = 0.8, model: str = "rule-haps", rule: str = "breach"):
         if not 0.0 < near_quota_fraction <= 1.0:
             raise ValueError(f"haps_near_quota_fraction must be in (0, 1], got {near_quota_fraction}")
         if rule not in self.RULES:
