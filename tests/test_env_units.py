@@ -133,12 +133,12 @@ def test_target_boundary_is_the_signed_distance_to_the_target_sphere(cfg, use_nu
     plain = ObservationBuilder(OmegaConf.merge(oc, {"target_boundary": False}), [1000.0, 1000.0, 300.0], 3)
     assert b.obs_dim == plain.obs_dim + 1 and "target_edge" in b.feature_names()
     x = _inputs()
-    # UAV 0: 500 m away -> (500 - 10) / 2 clipped to 5; UAV 3 at its target -> (0 - 10) / 2 = -5
+    # UAV 0: 500 m away -> (500 - 10) / 2 clipped to 1 (not to clip = 5); UAV 3 at its target -> -1
     x.target_m[1] = x.pos_m[1] + np.array([6.0, 8.0, 0.0])  # 10 m: on the sphere -> 0
-    x.target_m[2] = x.pos_m[2] + np.array([0.0, 0.0, -13.0])  # 13 m -> (13 - 10) / 2 = 1.5
+    x.target_m[2] = x.pos_m[2] + np.array([0.0, 0.0, -11.0])  # 11 m -> (11 - 10) / 2 = 0.5
     o = b.build(x)
     edge = o[:, b.feature_names().index("target_edge")]
-    assert edge.tolist() == pytest.approx([5.0, 0.0, 1.5, -5.0])
+    assert edge.tolist() == pytest.approx([1.0, 0.0, 0.5, -1.0])
     names = b.feature_names()
     kept = [names.index(nm) for nm in plain.feature_names()]
     np.testing.assert_array_equal(o[:, kept], plain.build(x))  # the other columns are unchanged

@@ -19,7 +19,7 @@ haps_directive     3          one-hot of the directive (Idle, Offload, Recall) o
 target_near        3          (x_target - x) / target_near_scale_m (20 m): the last metres of the
                               approach, which ``target`` squeezes into 0.01-wide features
 target_boundary    1          (distance to the target - target radius) / target_boundary_scale_m
-                              (2 m), clipped: the edge of the target sphere as one sign change
+                              (2 m), clipped to +-1 (not +-clip): the edge of the target sphere as one sign change
                               (off by default; docs/modeling/learn.md, the quick-budget hover trap)
 node_rates         N          the rate the UAV would get on each node at the current loads,
                               B_c / n_c' log2(1 + SINR_c) (n_c' counting the UAV; HAPS at most
@@ -198,14 +198,15 @@ class ObservationBuilder:
     def _fill_target_near(self, x: ObservationInputs, out: np.ndarray) -> np.ndarray:
         """The numpy-filled columns (both paths): ``target_near`` (relative target /
         target_near_scale_m), ``target_boundary`` ((distance - target radius) /
-        target_boundary_scale_m) and ``node_rates`` (/ rate_scale), clipped."""
+        target_boundary_scale_m, clipped to +-1) and ``node_rates`` (/ rate_scale), clipped."""
         if "target_near" in self.slices or "target_boundary" in self.slices:
             rel = np.asarray(x.target_m, dtype=np.float64) - np.asarray(x.pos_m, dtype=np.float64)
         if "target_near" in self.slices:
             out[:, self.slices["target_near"]] = np.clip(rel * (1.0 / self.target_near_scale), -self.clip, self.clip)
         if "target_boundary" in self.slices:
             edge = (np.sqrt(np.einsum("ij,ij->i", rel, rel)) - self.target_radius_m) / self.target_boundary_scale
-            out[:, self.slices["target_boundary"].start] = np.clip(edge, -self.clip, self.clip)
+            # +-1, not +-clip: saturated at +clip over most of a flight it cost Envelope its reaching
+            out[:, self.slices["target_boundary"].start] = np.clip(edge, -1.0, 1.0)
         if "node_rates" in self.slices:
             if getattr(self, "_bandwidth_hz", None) is None:
                 raise ValueError("env.observation.node_rates needs the node bandwidths: call set_rate_model first")
