@@ -24,10 +24,10 @@ Safe                    Stable, target Far          (0.77, 0.08, 0.15)
 =====================  ==========================  =====================
 
 The Warning row was the paper's example (0.2, 0.1, 0.7). With the shield on, no policy
-collides, and on validation seeds 2000-2002 that row cost the ``train=paper`` hier_llm policy
-(seed 0, edge tier only) 26.8 -> 32.9 Mbps and 0.0146 -> 0.0075 handovers per step against
-the default alpha in the Warning zone (a quarter of all UAV-steps in the corridor); (0.6, 0.1,
-0.3) still doubles the safety weight (docs/modeling/cognition.md).
+collides, and on validation seed 2000 that row cost the ``train=paper`` hier_llm policy (seed 0,
+edge tier only) 32.9 -> 26.8 Mbps and 0.0075 -> 0.0146 handovers per step against the default
+alpha in the Warning zone (a quarter of all UAV-steps in the corridor); (0.6, 0.1, 0.3) still
+doubles the safety weight (docs/modeling/cognition.md).
 
 Few-shot examples whose (neighbour, link) descriptors equal the current ones are averaged
 and blended in: ``w = (1 - β) w_table + β mean(w_examples)`` with β = ``rule_example_blend``.
