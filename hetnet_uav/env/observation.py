@@ -205,7 +205,7 @@ class ObservationBuilder:
             out[:, self.slices["target_near"]] = np.clip(rel * (1.0 / self.target_near_scale), -self.clip, self.clip)
         if "target_boundary" in self.slices:
             edge = (np.sqrt(np.einsum("ij,ij->i", rel, rel)) - self.target_radius_m) / self.target_boundary_scale
-            # +-1, not +-clip: saturated at +clip over most of a flight it cost Envelope its reaching
+            # +-1, not +-clip: at +5 over most of a flight it was the largest input (the small reaching test failed)
             out[:, self.slices["target_boundary"].start] = np.clip(edge, -1.0, 1.0)
         if "node_rates" in self.slices:
             if getattr(self, "_bandwidth_hz", None) is None:
