@@ -153,7 +153,6 @@ def test_haps_prompt_and_rule_thresholds():
 
 
 def test_haps_breach_rule_acts_only_on_exceeded_quotas():
-    assert RuleHapsBackend().rule == "breach"  # the default
     rule = RuleHapsBackend(rule="breach")
     # 4/5 and 5/5 breach nothing: Idle everywhere (near_quota would offload Z1 and Z2)
     p = build_haps_prompt(["TBS-1", "TBS-2", "TBS-3", "HAPS"], [5, 4, 1, 2], [5] * 4, 42e6, 100e6,
@@ -168,6 +167,18 @@ def test_haps_breach_rule_acts_only_on_exceeded_quotas():
     assert rule.answer(p3) == "Z1: Idle\nZ2: Idle"
     with pytest.raises(ValueError, match="haps_rule"):
         RuleHapsBackend(rule="always")
+
+
+def test_haps_offload_rule_is_breach_without_recall():
+    assert RuleHapsBackend().rule == "offload"  # the default
+    rule = RuleHapsBackend(rule="offload")
+    # TBS-1 at 7/5 with room elsewhere: Offload; the HAPS at 6/5 recalls nobody (breach: Z2 Recall)
+    p = build_haps_prompt(["TBS-1", "TBS-2", "TBS-3", "HAPS"], [7, 3, 5, 6], [5] * 4, 100e6, 100e6,
+                          [7, 3, 5], [0, 1, 2])
+    assert rule.answer(p) == "Z1: Offload\nZ2: Idle\nZ3: Idle"
+    # nowhere to offload to: Idle
+    p2 = build_haps_prompt(["TBS-1", "TBS-2", "HAPS"], [6, 5, 5], [5] * 3, 100e6, 100e6, [6, 0], [0, 1])
+    assert rule.answer(p2) == "Z1: Idle\nZ2: Idle"
 
 
 @pytest.mark.parametrize(

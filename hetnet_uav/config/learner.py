@@ -33,6 +33,7 @@ class LearnerConfig:
     q_head: str = bounded("flat", choices=["flat", "factored"])  # ddqn: V + A_mot(p) + A_tele(c), or one flat head
     tele_hysteresis: float = bounded(0.0, ge=0.0)  # factored ddqn: leave the serving node only for A_tele gain > this
     tele_hysteresis_scale: str = bounded("q", choices=["q", "alpha2"])  # factored ddqn; alpha2: the offset x alpha2 / default alpha2 (edge tier)
+    tele_time_to_trigger_s: float = bounded(0.0, ge=0.0, le=10.0)  # deployed policy: a node request is executed after this long unchanged (A3 TTT)
     shield: ShieldConfig = field(default_factory=ShieldConfig)  # separation shield on every action taken
     buffer_size: int = bounded(ge=1)
     batch_size: int = bounded(ge=1)

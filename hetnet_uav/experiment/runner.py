@@ -410,6 +410,8 @@ def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | Non
                     traj = TrajectoryRecorder(env) if k == 0 and bool(tc.get("eval_trajectory", True)) else None
                     n_steps = max(1, int(round(float(tc.eval_duration_s) / float(env.dt_s))))
                     count[1] = 0
+                    if hasattr(model, "reset_acting_state"):
+                        model.reset_acting_state()
                     rows = rollout(CountingEnv(env, on_step), greedy_act(model), int(seed), n_steps, trajectory=traj)
                     count[0] += 1
                     rec.meta["seed"] = int(seed)

@@ -27,6 +27,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from .exploration import CachedModeMixin, TargetSyncMixin, as_obs_batch, epsilon_greedy, replay_too_small
+from .handover import TimeToTriggerMixin
 from .shield import ShieldMixin
 
 
@@ -112,7 +113,7 @@ def double_dqn_target(
     return rewards + (1.0 - dones) * discounts * next_q
 
 
-class DoubleDQN(ShieldMixin, TargetSyncMixin, DQN):
+class DoubleDQN(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
     """SB3 DQN with the Double-DQN target; every constructor argument is SB3's.
 
     One network is shared by all VecEnv slots (UAVs): each UAV transition goes into the
@@ -157,10 +158,13 @@ class DoubleDQN(ShieldMixin, TargetSyncMixin, DQN):
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         """Greedy actions ``(n,)``; with ``deterministic=False`` each slot explores with
-        probability ``exploration_rate`` on its own (SB3 draws one coin per batch). The
+        probability ``exploration_rate`` on its own (SB3 draws one coin per batch); with
+        ``deterministic=True`` node requests pass the time-to-trigger (if any). The
         separation shield (if any) comes last."""
         action = self.greedy_actions(observation)
-        if not deterministic:
+        if deterministic:
+            action = self.apply_time_to_trigger(observation, action)
+        else:
             action = epsilon_greedy(action, self.exploration_rate, int(self.action_space.n))
         return self.apply_shield(observation, action), state
 

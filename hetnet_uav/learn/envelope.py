@@ -39,6 +39,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from .exploration import CachedModeMixin, TargetSyncMixin, as_obs_batch, epsilon_greedy, replay_too_small
+from .handover import TimeToTriggerMixin
 from .shield import ShieldMixin
 
 
@@ -325,7 +326,7 @@ def envelope_target(
 
 
 # ----------------------------------------------------------------------------- algorithm
-class EnvelopeMORL(ShieldMixin, TargetSyncMixin, DQN):
+class EnvelopeMORL(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
     """Envelope MORL with SB3's surface (``learn``, ``predict``, ``save``, ``load``, callbacks, logger).
 
     :param reward_dim: K objectives (3).
@@ -426,7 +427,9 @@ class EnvelopeMORL(ShieldMixin, TargetSyncMixin, DQN):
                                                 self.tele_hysteresis).cpu().numpy()
         if single:
             action = action[0]
-        if not deterministic:
+        if deterministic:
+            action = self.apply_time_to_trigger(observation, action)
+        else:
             action = epsilon_greedy(action, self.exploration_rate, int(self.action_space.n))
         return self.apply_shield(observation, action), state
 

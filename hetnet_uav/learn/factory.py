@@ -13,6 +13,7 @@ from stable_baselines3.common.logger import configure
 from .ddqn import DoubleDQN
 from .device_buffer import replay_buffer_kwargs  # scale-io: replay on the torch device (CUDA)
 from .envelope import EnvelopeMORL
+from .handover import TimeToTrigger
 from .shield import SeparationShield
 
 LEARNERS = {"ddqn": DoubleDQN, "envelope": EnvelopeMORL}
@@ -125,8 +126,9 @@ def make_learner(cfg, vec_env, run_dir: str | os.PathLike | None = None):
 
 
 def configure_acting(model, cfg, env=None) -> None:
-    """Settings that live outside SB3's constructor: the target-update unit and, for the
-    factored DDQN head, the handover hysteresis and where the serving one-hot is in o_t."""
+    """Settings that live outside SB3's constructor: the target-update unit, the handover
+    time-to-trigger, and for the factored DDQN head the handover hysteresis and where the
+    serving one-hot is in o_t."""
     model.target_update_unit = str(cfg.learner.get("target_update_unit", "gradient_steps"))
     core = getattr(env, "env", env) if env is not None else None
     builder = getattr(core, "obs_builder", None) if core is not None else None
@@ -140,6 +142,8 @@ def configure_acting(model, cfg, env=None) -> None:
     model.tele_hysteresis = float(cfg.learner.get("tele_hysteresis", 0.0))
     link = builder.slices.get("link")
     model.serving_obs_slice = (int(link.start), int(builder.num_nodes)) if link is not None else None
+    ttt_steps = int(round(float(cfg.learner.get("tele_time_to_trigger_s", 0.0)) / float(cfg.physics.dt_s)))
+    model.handover_trigger = TimeToTrigger(ttt_steps) if ttt_steps > 1 else None
     scale = str(cfg.learner.get("tele_hysteresis_scale", "q"))
     if scale not in ("q", "alpha2"):
         raise ValueError(f"learner.tele_hysteresis_scale={scale!r}; allowed: q, alpha2")

@@ -41,9 +41,15 @@ HAPS rules, from the prompt's load numbers (``cognition.haps_rule``):
   **Offload** when c is near quota, the zone holds UAVs and some other node is not near
   quota; **Recall** when the HAPS is congested, c is not near quota and the zone holds UAVs;
   **Idle** otherwise.
-- ``breach`` (default): act only once a quota is exceeded. Zone z of TBS c: **Offload** when
+- ``breach``: act only once a quota is exceeded. Zone z of TBS c: **Offload** when
   n_c > Q_c, the zone holds UAVs and some other node has room (n < Q); **Recall** when the
   HAPS is over quota (n_H > Q_H), c has room and the zone holds UAVs; **Idle** otherwise.
+- ``offload`` (default): ``breach`` without Recall. A UAV sits on the HAPS because its TBS link
+  is weak; recalled, it shares the TBS's bandwidth at a low SINR and the TBS's users lose more
+  than the HAPS's gain. With the ``train=paper`` hier_llm policy of seed 0 (HAPS tier only,
+  validation seeds 2000-2002) Recall moved 3.6 UAVs off the HAPS and cut the per-UAV rate on
+  every TBS (e.g. 89 -> 68 and 32 -> 18 Mbps): 26.3 Mbps with ``breach``, 33.8 with
+  ``offload``, 32.5 with the HAPS tier off.
 
 At 20 UAVs on 5 nodes of quota 5 the nodes sit at 4–5 of 5, so ``near_quota`` offloads or
 recalls nearly every zone at every T_HAPS tick (0 Idle in 300 directives of one evaluation).
@@ -185,9 +191,9 @@ class RuleHapsBackend(LLMBackend):
 
     name = "rule"
 
-    RULES = ("near_quota", "breach")
+    RULES = ("near_quota", "breach", "offload")
 
-    def __init__(self, near_quota_fraction: float = 0.8, model: str = "rule-haps", rule: str = "breach"):
+    def __init__(self, near_quota_fraction: float = 0.8, model: str = "rule-haps", rule: str = "offload"):
         if not 0.0 < near_quota_fraction <= 1.0:
             raise ValueError(f"haps_near_quota_fraction must be in (0, 1], got {near_quota_fraction}")
         if rule not in self.RULES:
@@ -201,8 +207,8 @@ class RuleHapsBackend(LLMBackend):
         loads = {name: (int(n), int(q)) for name, n, q in _LOAD_ITEM.findall(loads_m.group(1))}
         used, cap = float(back_m.group(1)), float(back_m.group(2))
         zones = _ZONE_ITEM.findall(zones_m.group(1))
-        if self.rule == "breach":
-            return self._breach(loads, zones)
+        if self.rule in ("breach", "offload"):
+            return self._breach(loads, zones, recall=self.rule == "breach")
         near = {name: n >= self.f * q for name, (n, q) in loads.items()}
         haps_n, haps_q = loads.get("HAPS", (0, 1))
         haps_congested = haps_n >= haps_q or used >= self.f * cap
@@ -220,8 +226,9 @@ class RuleHapsBackend(LLMBackend):
         return "\n".join(lines)
 
     @staticmethod
-    def _breach(loads: dict, zones: list) -> str:
-        """The ``breach`` rule (module doc): directives only where a quota is exceeded."""
+    def _breach(loads: dict, zones: list, recall: bool = True) -> str:
+        """The ``breach`` rule (module doc): directives only where a quota is exceeded; without
+        ``recall`` the ``offload`` rule (never Recall)."""
         over = {name: n > q for name, (n, q) in loads.items()}
         room = {name: n < q for name, (n, q) in loads.items()}
         lines = []
@@ -230,7 +237,7 @@ class RuleHapsBackend(LLMBackend):
             if node and node in loads and int(count) > 0:
                 if over[node] and any(room[name] for name in loads if name != node):
                     directive = "Offload"
-                elif over.get("HAPS", False) and room[node]:
+                elif recall and over.get("HAPS", False) and room[node]:
                     directive = "Recall"
             lines.append(f"Z{k}: {directive}")
         return "\n".join(lines)
