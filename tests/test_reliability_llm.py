@@ -97,8 +97,9 @@ def _hier_env(server, *extra, num_uavs=2):
 
 def test_hanging_server_degrades_the_tier_and_backs_off(caplog):
     """M = 2, edge tick every 20 steps, HAPS every 100: the edge tier fails 2 calls per tick,
-    opens after 4 (2 ticks), then sends one probe after 1, 2, 4 ... skipped ticks. What the
-    server observed is exactly that schedule, whatever the machine's speed."""
+    opens after 4 (2 ticks), then sends one probe after 1, 2, 4 ... skipped ticks. The client
+    makes exactly that schedule of calls whatever the machine's speed; the server sees at most
+    those (on a loaded machine a call can time out before the server has read it)."""
     with HangingServer() as server:
         w, env = _hier_env(server, "cognition.breaker_failures=4", "cognition.breaker_wait_budget_s=1000")
         w.reset()
@@ -110,8 +111,8 @@ def test_hanging_server_degrades_the_tier_and_backs_off(caplog):
         w.close()
     # ticks 0, 20: 2 + 2 calls (4 failures -> open); skip 1 (40); probe 60; skip 2 (80, 100); probe 120;
     # skip 4 (140..200); probe 220; skip 8 (240..380): 4 + 3 probes = 7 requests in 17 ticks
-    assert len(edge_requests) == 7, len(edge_requests)
     assert stats["edge"]["calls"] == 7 and stats["edge"]["failures"] == 7
+    assert 1 <= len(edge_requests) <= 7, len(edge_requests)
     assert stats["edge"]["degraded"] == 1 and stats["edge"]["state"] != "closed"
     assert stats["edge"]["skipped"] == 17 * 2 - 7
     np.testing.assert_allclose(env.weights, np.full((2, 3), 1 / 3))  # the fallback: last valid weights
