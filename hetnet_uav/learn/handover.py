@@ -10,7 +10,8 @@ primitive is untouched.
 It filters the greedy (``deterministic=True``) actions only, i.e. the deployed policy:
 training explores and learns node values without it. Measured on the ``train=paper`` policies
 of seed 0, validation seeds 2000-2002, 0.2 s (docs/modeling/learn.md): DDQN 32.3 -> 32.2 Mbps,
-0.0077 -> 0.0067 handovers per UAV-step; most of the handovers it removes are ping-pong.
+0.0077 -> 0.0067 handovers per UAV-step (half of those removed are ping-pong); hier_llm
+trained with ``breach``: 0.0181 -> 0.0112, of which ping-pong 0.0076 -> 0.0019.
 """
 
 from __future__ import annotations
