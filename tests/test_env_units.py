@@ -80,7 +80,8 @@ def _inputs(n_nodes=3):
 def test_observation_features_hand_computed(cfg, use_numba):
     from omegaconf import OmegaConf
 
-    oc = OmegaConf.merge(cfg.env.observation, {"use_numba": use_numba, "node_rates": True})  # K 4, range 50 m, ...
+    oc = OmegaConf.merge(cfg.env.observation, {"use_numba": use_numba, "node_rates": True,
+                                               "target_boundary": False})  # K 4, range 50 m, ...
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3)
     b.set_rate_model(20e6, haps_index=2, haps_capacity_bps=100e6)
     x = _inputs()
@@ -163,7 +164,7 @@ def test_observation_groups_switch_and_clip(cfg, use_numba):
     from omegaconf import OmegaConf
 
     oc = OmegaConf.merge(cfg.env.observation, {"neighbours": False, "node_measurements": False, "clip": 1.0,
-                                               "use_numba": use_numba, "node_rates": True})
+                                               "use_numba": use_numba, "node_rates": True, "target_boundary": False})
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3)
     b.set_rate_model(20e6, haps_index=2, haps_capacity_bps=100e6)
     assert b.obs_dim == 6 + 4 + 4 + 3 + 3 + 3 + 3 + 3
