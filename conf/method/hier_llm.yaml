@@ -14,10 +14,3 @@ method:
 # (docs/modeling/learn.md: 0.2 -> 30.7 Mbps, 0.0113 HO/step; 0.4 -> 31.3, 0.0068; 0.5 -> 27.2).
 learner:
   tele_hysteresis: 0.4
-
-# The DDQN family observes the target sphere's edge (docs/modeling/learn.md): at train=quick
-# it lifts DDQN from 45 % to 88 % of scripted's reached rate. Envelope keeps it off: it loses
-# its reaching with it.
-env:
-  observation:
-    target_boundary: true
