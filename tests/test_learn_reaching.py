@@ -5,9 +5,8 @@ along a 20 m x 20 m corridor, T_max = 20 s, 100 000 UAV transitions, net [64, 64
 one gradient step per 5 UAV transitions. Both policies fly the same evaluation seeds
 (2 x 40 s windows). The margin is on the fraction of flights that reach their target
 (10 m radius): greedy >= random + 0.4 (random reaches ~0: it never travels 40 m straight).
-Measured with the default learner (separation shield on, target_boundary on): greedy 0.65 / 0.40
-on seeds 0 / 1 (0.60 / 0.65 before DDQN observed target_boundary); the test trains seed 0,
-which gives the same 0.65 run after run. At 60 000 transitions it was 0.35-0.5, too close.
+Measured with the default learner (separation shield on): greedy 0.60 / 0.65 on seeds 0 / 1;
+at 60 000 transitions it was 0.35-0.5, too close to the margin.
 
 The same training on the paper-literal reward (env=paper_literal: exp(-d) in metres, WR in
 raw Mbps, no shaping) must *fail* the margin: that is the reward the learners could not learn
