@@ -67,8 +67,8 @@ def _check_value(key: str, value: Any, meta: dict) -> None:
     if not meta:
         return
     allowed = describe_range(meta)
-    if "choices" in meta and value not in meta["choices"]:
-        raise ConfigError(key, value, allowed)
+    if "choices" in meta and any(v not in meta["choices"] for v in values):  # a list: each item
+        raise ConfigError(key, shown, allowed + (" (each item)" if is_list else ""))
     if "length" in meta and is_list and len(values) != meta["length"]:
         raise ConfigError(key, shown, allowed)
     if "min_length" in meta and is_list and len(values) < meta["min_length"]:
@@ -160,6 +160,13 @@ def validate_config(cfg: DictConfig, check_hardware: bool = True) -> DictConfig:
     if int(lc.buffer_size) < need:
         raise ConfigError("learner.buffer_size", int(lc.buffer_size),
                           f">= max(learner.batch_size, scenario.num_uavs) = {need} (one batch, one swarm step)")
+    for name in list(lc.get("motion_features", []) or []):
+        if str(lc.name) != "ddqn" or str(lc.get("q_head", "flat")) != "factored":
+            raise ConfigError("learner.motion_features", list(lc.motion_features),
+                              "[] unless learner.name=ddqn and learner.q_head=factored (the motion branch of the factored head)")
+        if not bool(cfg.env.observation.get(name, False)):
+            raise ConfigError("learner.motion_features", list(lc.motion_features),
+                              f"observation groups that are on; env.observation.{name} is false")
     for tier in ("edge", "haps"):
         llm = cfg.llm[tier]
         if llm.backend == "openai":

@@ -42,24 +42,51 @@ class FactoredQNetwork(QNetwork):
     transition. Each advantage is centred on its mean; the argmax over the flat index is the
     pair of per-factor argmaxes, so SB3's greedy action and the Double-DQN target work unchanged.
 
+    With ``motion_columns`` (``learner.motion_features``) those observation columns are hidden
+    from the shared trunk and fed, beside the trunk's output, to a small motion branch that
+    gives V and A_mot; A_tele sees only the trunk. A feature that matters for flying (the
+    target sphere's edge) then cannot move the node choice (docs/modeling/learn.md).
+
     :param action_factors: ``(P, N)`` with ``P * N == action_space.n``.
+    :param motion_columns: observation columns seen only by V and A_mot (empty: one shared head).
+    :param motion_hidden: width of the motion branch's hidden layer (with ``motion_columns``).
     """
 
-    def __init__(self, *args, action_factors: tuple[int, int], **kwargs):
+    def __init__(self, *args, action_factors: tuple[int, int], motion_columns: tuple[int, ...] = (),
+                 motion_hidden: int = 64, **kwargs):
         super().__init__(*args, **kwargs)
         p, n = (int(v) for v in action_factors)
         if p * n != int(self.action_space.n):
             raise ValueError(f"action_factors {p} x {n} != action_space.n = {self.action_space.n}")
         self.action_factors = (p, n)
+        self.motion_columns = tuple(int(c) for c in motion_columns)
         trunk = create_mlp(self.features_dim, 0, self.net_arch, self.activation_fn)  # hidden layers only
         last = self.net_arch[-1] if self.net_arch else self.features_dim
-        self.q_net = nn.Sequential(*trunk, nn.Linear(last, 1 + p + n))
+        if not self.motion_columns:
+            self.q_net = nn.Sequential(*trunk, nn.Linear(last, 1 + p + n))
+            return
+        if min(self.motion_columns) < 0 or max(self.motion_columns) >= self.features_dim:
+            raise ValueError(f"motion_columns {self.motion_columns} outside the observation (0..{self.features_dim - 1})")
+        mask = th.ones(self.features_dim)
+        mask[list(self.motion_columns)] = 0.0
+        self.register_buffer("trunk_mask", mask)
+        self.register_buffer("motion_index", th.tensor(self.motion_columns, dtype=th.long))
+        self.q_net = nn.Sequential(*trunk)
+        self.tele_head = nn.Linear(last, n)
+        self.motion_head = nn.Sequential(nn.Linear(last + len(self.motion_columns), int(motion_hidden)),
+                                         self.activation_fn(), nn.Linear(int(motion_hidden), 1 + p))
 
     def heads(self, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """``V (B, 1)``, centred ``A_mot (B, P)`` and ``A_tele (B, N)``."""
-        out = self.q_net(self.extract_features(obs, self.features_extractor))
+        x = self.extract_features(obs, self.features_extractor)
         p, _ = self.action_factors
-        v, a_mot, a_tele = out[:, :1], out[:, 1:1 + p], out[:, 1 + p:]
+        if not self.motion_columns:
+            out = self.q_net(x)
+            v, a_mot, a_tele = out[:, :1], out[:, 1:1 + p], out[:, 1 + p:]
+        else:
+            h = self.q_net(x * self.trunk_mask)
+            vm = self.motion_head(th.cat([h, x.index_select(1, self.motion_index)], dim=1))
+            v, a_mot, a_tele = vm[:, :1], vm[:, 1:], self.tele_head(h)
         return v, a_mot - a_mot.mean(dim=1, keepdim=True), a_tele - a_tele.mean(dim=1, keepdim=True)
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
@@ -74,21 +101,25 @@ class DDQNPolicy(CachedModeMixin, DQNPolicy):
 
     :param action_factors: ``(P, N)``: use :class:`FactoredQNetwork` (``learner.q_head=factored``);
         None: SB3's flat MLP head.
+    :param motion_columns: observation columns for the factored head's motion branch only.
     """
 
-    def __init__(self, *args, action_factors=None, **kwargs):
+    def __init__(self, *args, action_factors=None, motion_columns=(), **kwargs):
         self.action_factors = tuple(int(v) for v in action_factors) if action_factors else None
+        self.motion_columns = tuple(int(c) for c in (motion_columns or ()))
         super().__init__(*args, **kwargs)
 
     def make_q_net(self) -> QNetwork:
         if self.action_factors is None:
             return super().make_q_net()
         net_args = self._update_features_extractor(self.net_args, features_extractor=None)
-        return FactoredQNetwork(**net_args, action_factors=self.action_factors).to(self.device)
+        return FactoredQNetwork(**net_args, action_factors=self.action_factors,
+                                motion_columns=self.motion_columns).to(self.device)
 
     def _get_constructor_parameters(self) -> dict:
         data = super()._get_constructor_parameters()
         data["action_factors"] = self.action_factors
+        data["motion_columns"] = self.motion_columns
         return data
 
 

@@ -115,6 +115,9 @@ def make_learner(cfg, vec_env, run_dir: str | os.PathLike | None = None):
     if str(cfg.learner.get("q_head", "flat")) == "factored":
         core = vec_env.env if hasattr(vec_env, "env") else vec_env
         kwargs["policy_kwargs"]["action_factors"] = (int(core.num_primitives), int(core.num_nodes))
+        motion = motion_columns(cfg, core.obs_builder)
+        if motion:
+            kwargs["policy_kwargs"]["motion_columns"] = motion
     n_steps = int(cfg.learner.get("n_steps", 1))
     if n_steps > 1:  # ddqn: SB3's n-step replay; envelope: MONStepReplayBuffer (vector sums, gamma^n bootstrap)
         kwargs["n_steps"] = n_steps
@@ -123,6 +126,17 @@ def make_learner(cfg, vec_env, run_dir: str | os.PathLike | None = None):
     configure_acting(model, cfg, vec_env)
     attach_logger(model, cfg, run_dir)
     return model
+
+
+def motion_columns(cfg, builder) -> tuple[int, ...]:
+    """The observation columns of ``learner.motion_features`` (seen by V and A_mot only)."""
+    cols: list[int] = []
+    for name in list(cfg.learner.get("motion_features", []) or []):
+        if name not in builder.slices:
+            raise ValueError(f"learner.motion_features: {name!r} is not in the observation; "
+                             f"turn on env.observation.{name}")
+        cols.extend(range(builder.slices[name].start, builder.slices[name].stop))
+    return tuple(cols)
 
 
 def configure_acting(model, cfg, env=None) -> None:
