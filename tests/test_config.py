@@ -103,7 +103,9 @@ def test_every_group_option_composes():
         for option in sorted((CONF / group).glob("*.yaml")):
             if option.stem == "base":
                 continue
-            compose([f"{group}={option.stem}"])
+            # method=ddqn (the default) gives its learner a motion branch that only DDQN has
+            extra = ["method=envelope"] if (group, option.stem) == ("learner", "envelope") else []
+            compose([f"{group}={option.stem}"] + extra)
 
 
 @pytest.mark.parametrize(

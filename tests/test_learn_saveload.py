@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import torch as th
 import pytest
 
 from hetnet_uav.config import compose
@@ -59,3 +60,44 @@ def test_envelope_acts_with_the_normalized_alpha():
     np.testing.assert_allclose(eval_alpha(cfg), alpha / alpha.sum())
     with pytest.raises(ValueError, match="simplex"):
         model.set_eval_weights([0.5, 0.6, 0.0])
+
+
+def test_motion_features_reach_v_and_a_mot_but_not_a_tele(tmp_path):
+    """learner.motion_features: the target-sphere edge moves V and A_mot, never A_tele; it survives save/load."""
+    cfg = compose(OV + ["method=ddqn", "env.observation.target_boundary=true",
+                        "learner.motion_features=[target_boundary]"])
+    vec = SwarmVecEnv(SwarmEnv(cfg))
+    model = make_learner(cfg, vec, run_dir=tmp_path)
+    col = vec.env.obs_builder.slices["target_boundary"].start
+    assert model.q_net.motion_columns == (col,)
+    obs = np.repeat(vec.reset()[:1], 2, axis=0)
+    obs[0, col], obs[1, col] = -1.0, 1.0  # inside the sphere, 2 m outside it
+    x = th.as_tensor(obs)
+    with th.no_grad():
+        v, a_mot, a_tele = model.q_net.heads(x)
+    np.testing.assert_allclose(a_tele[0].numpy(), a_tele[1].numpy(), atol=1e-6)  # the node choice cannot see it
+    assert (a_mot[0] - a_mot[1]).abs().max() > 1e-4 and (v[0] - v[1]).abs().max() > 1e-4
+    model.save(tmp_path / "m.zip")
+    loaded = load_learner(cfg, tmp_path / "m.zip")
+    assert loaded.q_net.motion_columns == (col,)
+    with th.no_grad():
+        np.testing.assert_array_equal(loaded.q_net(x).numpy(), model.q_net(x).numpy())
+
+
+def test_motion_features_need_the_factored_ddqn_head_and_the_group_on():
+    from hetnet_uav.config.validate import ConfigError
+
+    with pytest.raises(ConfigError, match="env.observation.target_boundary is false"):
+        compose(OV + ["method=ddqn", "env.observation.target_boundary=false"])  # method=ddqn's branch, feature off
+    with pytest.raises(ConfigError, match="learner.q_head=factored"):
+        compose(OV + ["method=ddqn", "learner.q_head=flat", "env.observation.target_boundary=true",
+                      "learner.motion_features=[target_boundary]"])
+    with pytest.raises(ConfigError, match="learner.motion_features"):
+        compose(OV + ["method=ddqn", "learner.motion_features=[serving_node]"])
+
+
+def test_envelope_under_method_ddqn_says_how_to_drop_the_motion_branch():
+    from hetnet_uav.config.validate import ConfigError
+
+    with pytest.raises(ConfigError, match="use method=envelope"):
+        compose(["learner=envelope"])

@@ -163,7 +163,8 @@ def validate_config(cfg: DictConfig, check_hardware: bool = True) -> DictConfig:
     for name in list(lc.get("motion_features", []) or []):
         if str(lc.name) != "ddqn" or str(lc.get("q_head", "flat")) != "factored":
             raise ConfigError("learner.motion_features", list(lc.motion_features),
-                              "[] unless learner.name=ddqn and learner.q_head=factored (the motion branch of the factored head)")
+                              "[] unless learner.name=ddqn and learner.q_head=factored (the motion branch of the factored head; "
+                              "method=ddqn sets it: use method=envelope for Envelope, or learner.motion_features=[])")
         if not bool(cfg.env.observation.get(name, False)):
             raise ConfigError("learner.motion_features", list(lc.motion_features),
                               f"observation groups that are on; env.observation.{name} is false")

@@ -120,7 +120,7 @@ def resume_config_changes(saved, cfg) -> list[str]:
     old = dict(_flat(OmegaConf.to_container(saved, resolve=True)))
     new = dict(_flat(OmegaConf.to_container(cfg, resolve=True)))
     out = []
-    for key in sorted(old):
+    for key in sorted(old, key=lambda k: (not k.startswith("method."), k)):  # a changed method explains the rest
         if key in RESUME_ALLOWED or key.startswith("hydra."):
             continue
         if key in new and new[key] != old[key]:
