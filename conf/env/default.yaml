@@ -10,7 +10,7 @@ observation:
   rates_scale_rps: 10.0
   clip: 5.0
   target_near_scale_m: 20.0 # target_near features: relative target position / 20 m (clipped), the approach
-  target_boundary: false    # + (distance - target radius) / 2 m, clipped to +-1: the target sphere's edge as a sign change (docs/modeling/learn.md)
+  target_boundary: false    # + (distance - target radius) / 2 m, clipped to +-1: the target sphere's edge as a sign change (docs/modeling/learn.md); method=ddqn turns it on for its motion branch
   target_boundary_scale_m: 2.0
   node_rates: false         # + the A3 rate estimate per node (B/n' log2(1+SINR), HAPS capped); no gain measured (docs/modeling/learn.md)
   use_numba: true           # compiled observation kernel (numpy path: false)
