@@ -11,7 +11,8 @@ at 60 000 transitions it was 0.35-0.5, too close to the margin.
 The observation is pinned to the one this test was calibrated on: without
 ``env.observation.target_boundary`` (method=ddqn turns it on, for the motion branch of the
 factored head). With it this small net ([64, 64], 10^5 transitions) reached 0.20 / 0.45 / 0.60
-on seeds 0 / 1 / 2 against 0.55 / 0.65 / 0.40 without (docs/modeling/learn.md); the feature is
+on seeds 0 / 1 / 2 against 0.55 / 0.40 on seeds 0 / 2 without (the same day; seed 1: 0.65
+earlier; docs/modeling/learn.md); the feature is
 measured where it was chosen, at train=quick and train=paper.
 
 The same training on the paper-literal reward (env=paper_literal: exp(-d) in metres, WR in
