@@ -111,6 +111,35 @@ def test_vecenv_shapes_terminal_observation_and_single_slot_reset():
     assert infos[2]["reward_vector"][2] == -100.0  # rho_crash on the ground crash
 
 
+def test_final_obs_rows_of_ended_flights_equal_a_full_build_before_the_respawn():
+    """Only the ended rows are built from the pre-respawn state; they must equal the rows of
+    a whole observation of that state (neighbours, loads and zones included)."""
+    env = env_of("scenario.num_uavs=300")  # the congested corridor: a crash and respawn every few steps
+    env.reset(seed=3)
+    captured = {}
+    respawn = env.swarm.respawn
+
+    def spy(idx):
+        captured["obs"] = env._observe()  # every row, in the state the flights ended in
+        return respawn(idx)
+
+    env.swarm.respawn = spy
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(150):
+        captured.clear()
+        obs, _, _, _, info = env.step(rng.integers(0, env.n_actions, env.num_uavs))
+        ended = info["ended"]
+        if not ended.any():
+            assert "obs" not in captured and info["final_obs"] is obs
+            continue
+        np.testing.assert_array_equal(info["final_obs"][ended], captured["obs"][ended])
+        np.testing.assert_array_equal(info["final_obs"][~ended], obs[~ended])
+        assert not np.array_equal(info["final_obs"][ended], obs[ended])  # respawned: a new first observation
+        checked += int(ended.sum())
+    assert checked >= 3, checked
+
+
 def test_vecenv_env_method_is_slot_aware():
     env = env_of("scenario.num_uavs=3")
     vec = SwarmVecEnv(env)

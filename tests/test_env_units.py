@@ -184,7 +184,8 @@ def test_observation_groups_switch_and_clip(cfg, use_numba):
 def test_compiled_observation_equals_numpy(cfg, m, k, attitude):
     from omegaconf import OmegaConf
 
-    oc = OmegaConf.merge(cfg.env.observation, {"num_neighbours": k, "attitude": attitude, "node_rates": True})
+    oc = OmegaConf.merge(cfg.env.observation, {"num_neighbours": k, "attitude": attitude, "node_rates": True,
+                                                "target_boundary": True})
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 5)
     b.set_rate_model(20e6, haps_index=4, haps_capacity_bps=100e6)
     rng = np.random.default_rng(m)
@@ -201,6 +202,12 @@ def test_compiled_observation_equals_numpy(cfg, m, k, attitude):
     fast, ref = b.build(x), b.build_numpy(x)
     assert b._kernel is not None
     np.testing.assert_allclose(fast, ref, rtol=1e-6, atol=1e-6)
+    # a subset of rows (the last observation of the flights that ended) is those rows, bit for bit
+    rows = np.array([m - 1, 0] if m > 1 else [0])
+    sub = b.build(x, rows=rows)
+    assert sub.shape == (rows.size, b.obs_dim)
+    np.testing.assert_array_equal(sub, fast[rows])
+    np.testing.assert_array_equal(b.build(x, rows=np.zeros(0, dtype=np.int64)), np.zeros((0, b.obs_dim), np.float32))
 
 
 # ----------------------------------------------------------------------------- rewards

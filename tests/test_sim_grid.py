@@ -235,3 +235,35 @@ def test_respawn_sampling_same_missions_with_prebuilt_grids(monkeypatch, k):
         np.testing.assert_array_equal(a, b)
     for new, old in zip(grid, (flying_p, flying_t)):
         assert np.linalg.norm(new[:, None] - old[None], axis=2).min() >= D_SAFE
+
+
+@pytest.mark.parametrize("obstacles", [False, True])
+def test_corridor_candidates_compiled_equal_numpy_to_the_bit(obstacles):
+    """One compiled pass over the 8 n draws gives the array form's candidates, in order."""
+    ov = ["scenario.obstacles=[{min_m:[300,480,0],max_m:[420,520,150]},{min_m:[700,0,90],max_m:[720,1000,130]}]"]
+    sp = Airspace(compose(ov if obstacles else []).scenario)
+    u = np.random.default_rng(11).random(8 * 5000)
+    s_ref, t_ref = sp._corridor_numpy(u, 5000)
+    s, t = np.empty((5000, 3)), np.empty((5000, 3))
+    cnt = sk.corridor_candidates(u, sp._lo, sp._hi, sp.min_dist_m, sp.max_dist_m, sp.obstacle_min_m,
+                                 sp.obstacle_max_m, s, t)
+    assert 500 < cnt == s_ref.shape[0] < 5000  # some rejected (walls, obstacles), most kept
+    np.testing.assert_array_equal(s[:cnt], s_ref)
+    np.testing.assert_array_equal(t[:cnt], t_ref)
+    if obstacles:
+        assert not sp.in_obstacle(s[:cnt]).any() and not sp.in_obstacle(t[:cnt]).any()
+
+
+def test_spaced_candidates_equal_the_dense_rule_on_a_lattice():
+    """Flying UAVs on a 5 m lattice (exact distances d_safe: ties), candidates on a finer one."""
+    sp = Airspace(compose([]).scenario)
+    g = np.arange(0.0, 60.0, 5.0)
+    flying = np.array(list(itertools.product(g, g[:4], g[:4])))[::3] + [100.0, 480.0, 100.0]
+    rng = np.random.default_rng(2)
+    pts = flying[rng.choice(len(flying), 40)] + rng.choice([0.0, 2.5, 5.0], (40, 3))
+    pts = np.concatenate([pts, rng.uniform([100, 480, 100], [160, 500, 120], (200, 3))])
+    placed = pts[:3] + [0.0, 0.0, 5.0]
+    ok = np.empty(len(pts), dtype=bool)
+    sk.spaced_candidates(pts, placed, *sk.spacing_grid(flying, D_SAFE), D_SAFE, ok)
+    np.testing.assert_array_equal(ok, sp._spaced_dense(pts, np.concatenate([flying, placed])))
+    assert 0 < ok.sum() < len(pts)

@@ -189,9 +189,10 @@ class SwarmEnv:
         self._nb_pos = pos.copy()
         return self._nb
 
-    def _observe(self, radio_pos=None, moved=None) -> np.ndarray:
+    def _observe(self, radio_pos=None, moved=None, rows=None) -> np.ndarray:
         """Observations of the current state; ``moved``: only these slots moved since the
-        last call (respawns), so only their zones are looked up again."""
+        last call (respawns), so only their zones are looked up again; ``rows``: build only
+        these UAVs' rows ``(R, D)`` (zones are still looked up for all)."""
         sw, ln = self.swarm, self._link
         pos = np.asarray(sw.pos_m)
         if moved is not None and self._zone.shape == (self.num_uavs,):
@@ -206,7 +207,8 @@ class SwarmEnv:
             directive=self.haps.directives[self._zone], quat_xyzw=np.asarray(sw.quat_xyzw),
             rates_rps=np.asarray(sw.rates_rps),
         )
-        return self.obs_builder.build(x, self._neighbours() if "neighbours" in self.obs_builder.slices else None)
+        return self.obs_builder.build(x, self._neighbours() if "neighbours" in self.obs_builder.slices else None,
+                                      rows=rows)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Advance every UAV one control step ``dt_s``.
@@ -214,7 +216,8 @@ class SwarmEnv:
         :param actions: (M,) ints in ``[0, n_actions)``, ``a = primitive * N + node``.
         :return: ``obs (M, D) float32, reward_vec (M, 3) float32, terminated (M,) bool,
             truncated (M,) bool, info`` (see ``docs/architecture.md``). Slots whose flight ended
-            are already respawned in ``obs``; their last observation is ``info["final_obs"]``.
+            are already respawned in ``obs``; their last observation is their row of
+            ``info["final_obs"]`` (the other rows equal ``obs``).
         """
         if self._link is None:
             raise RuntimeError("call reset() before step()")
@@ -251,7 +254,15 @@ class SwarmEnv:
         terminated = np.asarray(sim.crashed, dtype=bool).copy()
         truncated = (self.metrics.steps >= self.t_max_steps) & ~terminated
         ended = terminated | truncated
-        obs = self._observe(radio_pos)
+        any_ended = bool(ended.any())
+        if any_ended:
+            idx = np.flatnonzero(ended)
+            # the ended flights' last observation only: the respawns change every other row
+            # (neighbours, loads), which are built once, after them
+            last_obs = self._observe(radio_pos, rows=idx)
+            obs = None
+        else:
+            obs = self._observe(radio_pos)
         load = np.asarray(link.load)
         info: dict[str, Any] = {
             "handover": handover, "rate_bps": rate, "wr_mbps": wr, "r_tran": r_tran, "crash": crash,
@@ -264,8 +275,7 @@ class SwarmEnv:
             "haps_reward": self.reward_model.haps_reward(rate, load, self.quota),
             "ended": ended, "final_obs": obs, "episodes": [], "sim_time_s": self.sim_time_s,
         }
-        if ended.any():
-            idx = np.flatnonzero(ended)
+        if any_ended:
             codes = crash_cause_codes(causes, self.num_uavs)
             info["crash_cause_code"] = codes
             info["episodes"] = self.metrics.finish(idx, codes, truncated, dist, self.sim_time_s)
@@ -277,6 +287,9 @@ class SwarmEnv:
             self.weights[idx] = self.reward_model.default_alpha
             self._neighbours(moved=idx)
             obs = self._observe(moved=idx)
+            final_obs = obs.copy()
+            final_obs[idx] = last_obs
+            info["final_obs"] = final_obs
         return obs, r_vec, terminated, truncated, info
 
     def _apply_override(self) -> None:

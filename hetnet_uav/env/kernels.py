@@ -1,6 +1,6 @@
 """Compiled (numba) observation builder and K-nearest-neighbour search, same numbers as the numpy path.
 
-``build_obs_kernel`` fills the whole ``(M, obs_dim)`` float32 observation from the K
+``build_obs_kernel`` fills the ``(M, obs_dim)`` float32 observation (or the rows asked for) from the K
 nearest neighbours that :func:`nearest_neighbours_compiled` finds: below
 ``KNN_GRID_MIN_UAVS`` by brute force (insertion into a K-long sorted list per UAV, ties to
 the lower index, like the stable argsort of
@@ -24,35 +24,36 @@ OWN, ATT, TGT, NB, LINK, MEAS, LOADS, WEIGHTS, DIRECTIVE = range(9)
 
 
 def _build_obs(pos, vel, target, quat, rates, serving, wr, sinr, rsrp, load_frac, alpha, directive,
-               starts, k, p, out, nb_idx, nb_dist):  # pragma: no cover - compiled
+               starts, k, p, out, nb_idx, nb_dist, rows):  # pragma: no cover - compiled
     """p = [size_x, size_y, size_z, diag, v_scale, rates_scale, range, rate_scale, sinr_scale,
     rsrp_offset, rsrp_scale, clip]. Reads the K nearest neighbours ``nb_idx (M, K)`` (-1: none),
-    ``nb_dist (M, K)`` [m]; writes ``out`` (zeroed here)."""
-    m = pos.shape[0]
+    ``nb_dist (M, K)`` [m]; writes row ``o`` of ``out (R, D)`` (zeroed here) for UAV ``rows[o]``
+    (the inputs stay whole: a neighbour may be any UAV)."""
     n = sinr.shape[1]
     clip = p[11]
-    for i in range(m):
+    for o in range(rows.shape[0]):
+        i = rows[o]
         for c in range(out.shape[1]):
-            out[i, c] = 0.0
+            out[o, c] = 0.0
         a = starts[OWN]
         if a >= 0:
             for d in range(3):
-                out[i, a + d] = pos[i, d] * (2.0 / p[d]) - 1.0
-                out[i, a + 3 + d] = vel[i, d] * (1.0 / p[4])
+                out[o, a + d] = pos[i, d] * (2.0 / p[d]) - 1.0
+                out[o, a + 3 + d] = vel[i, d] * (1.0 / p[4])
         a = starts[ATT]
         if a >= 0:
             for d in range(4):
-                out[i, a + d] = quat[i, d]
+                out[o, a + d] = quat[i, d]
             for d in range(3):
-                out[i, a + 4 + d] = rates[i, d] * (1.0 / p[5])
+                out[o, a + 4 + d] = rates[i, d] * (1.0 / p[5])
         a = starts[TGT]
         if a >= 0:
             s2 = 0.0
             for d in range(3):
                 r = target[i, d] - pos[i, d]
                 s2 += r * r
-                out[i, a + d] = r / p[d]
-            out[i, a + 3] = math.sqrt(s2) * (1.0 / p[3])
+                out[o, a + d] = r / p[d]
+            out[o, a + 3] = math.sqrt(s2) * (1.0 / p[3])
         # the K nearest (nearest first, from nearest_neighbours_compiled), masked by the sensing range
         a = starts[NB]
         if a >= 0:
@@ -62,37 +63,37 @@ def _build_obs(pos, vel, target, quat, rates, serving, wr, sinr, rsrp, load_frac
                     continue
                 b = a + 7 * q
                 for d in range(3):
-                    out[i, b + d] = (pos[j, d] - pos[i, d]) * (1.0 / p[6])
-                    out[i, b + 3 + d] = (vel[j, d] - vel[i, d]) * (1.0 / p[4])
-                out[i, b + 6] = 1.0
+                    out[o, b + d] = (pos[j, d] - pos[i, d]) * (1.0 / p[6])
+                    out[o, b + 3 + d] = (vel[j, d] - vel[i, d]) * (1.0 / p[4])
+                out[o, b + 6] = 1.0
         a = starts[LINK]
         if a >= 0:
-            out[i, a + serving[i]] = 1.0
-            out[i, a + n] = wr[i] * (1.0 / p[7])
+            out[o, a + serving[i]] = 1.0
+            out[o, a + n] = wr[i] * (1.0 / p[7])
         a = starts[MEAS]
         if a >= 0:
             for c in range(n):
-                out[i, a + c] = sinr[i, c] * (1.0 / p[8])
-                out[i, a + n + c] = (rsrp[i, c] - p[9]) * (1.0 / p[10])
+                out[o, a + c] = sinr[i, c] * (1.0 / p[8])
+                out[o, a + n + c] = (rsrp[i, c] - p[9]) * (1.0 / p[10])
         a = starts[LOADS]
         if a >= 0:
             for c in range(n):
-                out[i, a + c] = load_frac[c]
+                out[o, a + c] = load_frac[c]
         a = starts[WEIGHTS]
         if a >= 0:
             for d in range(3):
-                out[i, a + d] = alpha[i, d]
+                out[o, a + d] = alpha[i, d]
         a = starts[DIRECTIVE]
         if a >= 0:
-            out[i, a + directive[i]] = 1.0
+            out[o, a + directive[i]] = 1.0
         for c in range(out.shape[1]):
-            v = out[i, c]
+            v = out[o, c]
             if v != v:  # NaN
-                out[i, c] = 0.0
+                out[o, c] = 0.0
             elif v > clip:
-                out[i, c] = clip
+                out[o, c] = clip
             elif v < -clip:
-                out[i, c] = -clip
+                out[o, c] = -clip
 
 
 build_obs_kernel = njit(cache=True)(_build_obs) if njit is not None else None

@@ -32,6 +32,7 @@ either path (no kernel change).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -173,15 +174,19 @@ class ObservationBuilder:
     def high(self) -> np.ndarray:
         return np.full(self.obs_dim, self.clip, dtype=np.float32)
 
-    def build(self, x: ObservationInputs, neighbours=None) -> np.ndarray:
+    def build(self, x: ObservationInputs, neighbours=None, rows=None) -> np.ndarray:
         """Return o_t (M, obs_dim) float32 (compiled kernel if ``use_numba``, else numpy).
 
         :param neighbours: optional precomputed ``nearest_neighbours(pos_m, K' >= K, range)``
             result (its first K columns are used); searched here when None.
+        :param rows: only these UAVs' rows ``(R,)``, in this order: ``(R, obs_dim)``, equal to
+            ``build(x)[rows]`` (the last observation of the few flights that ended in a step).
         """
         if self._kernel is not None:
-            return self._fill_target_near(x, self._build_compiled(x, neighbours))
-        return self.build_numpy(x, neighbours)
+            rows = None if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
+            return self._fill_target_near(x, self._build_compiled(x, neighbours, rows), rows)
+        out = self.build_numpy(x, neighbours)
+        return out if rows is None else out[rows]
 
     def set_rate_model(self, bandwidth_hz, haps_index: int, haps_capacity_bps: float) -> None:
         """Node bandwidths ``(N,)`` [Hz] and the HAPS backhaul cap [bit/s] of the ``node_rates`` group."""
@@ -195,10 +200,16 @@ class ObservationBuilder:
         return estimated_rate_mbps(x.sinr_db, x.serving, x.load, self._bandwidth_hz, self._haps_index,
                                    self._haps_cap_bps)
 
-    def _fill_target_near(self, x: ObservationInputs, out: np.ndarray) -> np.ndarray:
+    def _fill_target_near(self, x: ObservationInputs, out: np.ndarray, rows=None) -> np.ndarray:
         """The numpy-filled columns (both paths): ``target_near`` (relative target /
         target_near_scale_m), ``target_boundary`` ((distance - target radius) /
-        target_boundary_scale_m, clipped to +-1) and ``node_rates`` (/ rate_scale), clipped."""
+        target_boundary_scale_m, clipped to +-1) and ``node_rates`` (/ rate_scale), clipped.
+        ``rows``: ``out`` holds only these UAVs' rows."""
+        if not any(g in self.slices for g in ("target_near", "target_boundary", "node_rates")):
+            return out
+        if rows is not None:
+            x = dataclasses.replace(x, pos_m=np.asarray(x.pos_m)[rows], target_m=np.asarray(x.target_m)[rows],
+                                    sinr_db=np.asarray(x.sinr_db)[rows], serving=np.asarray(x.serving)[rows])
         if "target_near" in self.slices or "target_boundary" in self.slices:
             rel = np.asarray(x.target_m, dtype=np.float64) - np.asarray(x.pos_m, dtype=np.float64)
         if "target_near" in self.slices:
@@ -214,9 +225,11 @@ class ObservationBuilder:
             out[:, self.slices["node_rates"]] = np.clip(rate * (1.0 / self.rate_scale), -self.clip, self.clip)
         return out
 
-    def _build_compiled(self, x: ObservationInputs, neighbours=None) -> np.ndarray:
+    def _build_compiled(self, x: ObservationInputs, neighbours=None, rows=None) -> np.ndarray:
         m = x.pos_m.shape[0]
-        out = np.empty((m, self.obs_dim), dtype=np.float32)
+        if rows is None:
+            rows = np.arange(m)
+        out = np.empty((rows.shape[0], self.obs_dim), dtype=np.float32)
         k = self.k
         if "neighbours" not in self.slices:
             nb_idx, nb_dist = np.empty((m, k), dtype=np.int64), np.empty((m, k))  # not read
@@ -237,7 +250,7 @@ class ObservationBuilder:
             np.ascontiguousarray(rates, dtype=f64), np.ascontiguousarray(x.serving, dtype=np.int64),
             np.ascontiguousarray(x.wr_mbps, dtype=f64), np.ascontiguousarray(x.sinr_db, dtype=f64),
             np.ascontiguousarray(x.rsrp_dbm, dtype=f64), load_frac, np.ascontiguousarray(x.alpha, dtype=f64),
-            np.ascontiguousarray(x.directive, dtype=np.int64), self._starts, k, self._params, out, nb_idx, nb_dist,
+            np.ascontiguousarray(x.directive, dtype=np.int64), self._starts, k, self._params, out, nb_idx, nb_dist, rows,
         )
         return out
 

@@ -23,6 +23,11 @@ from typing import Any
 
 import numpy as np
 
+try:
+    from .kernels import corridor_candidates as _corridor_candidates
+except ImportError:  # pragma: no cover - numba missing
+    _corridor_candidates = None
+
 _MAX_ROUNDS = 200
 _MAX_STALLED_ROUNDS = 10  # rounds in a row that place nothing: give up
 _MAX_ROUND_CANDIDATES = 20_000  # per round (memory of the spacing check stays small)
@@ -118,20 +123,40 @@ class Airspace:
     def _candidates(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``n`` spawn/target candidates satisfying region and distance (not spacing) rules."""
         lo, hi = self._lo, self._hi
+        if self.layout == "corridor":
+            # the 8 n draws of the four calls the numpy form makes, in one call (the same stream);
+            # one compiled pass instead of ~20 array operations per round
+            u = rng.random(8 * n)
+            if _corridor_candidates is None:
+                return self._corridor_numpy(u, n)
+            spawn, target = np.empty((n, 3)), np.empty((n, 3))
+            cnt = _corridor_candidates(u, lo, hi, self.min_dist_m, self.max_dist_m, self.obstacle_min_m,
+                                       self.obstacle_max_m, spawn, target)
+            return spawn[:cnt], target[:cnt]
         # lo + (hi - lo) u is what Generator.uniform(lo, hi) computes, draw for draw (same
         # numbers), without its per-call broadcasting cost
         spawn = lo + (hi - lo) * rng.random((n, 3))
-        if self.layout == "corridor":
-            target = lo + (hi - lo) * rng.random((n, 3))
-            lateral = np.sqrt((target[:, 1] - spawn[:, 1]) ** 2 + (target[:, 2] - spawn[:, 2]) ** 2)
-            dist = rng.uniform(self.min_dist_m, self.max_dist_m, size=n)
-            dx = np.sqrt(np.maximum(dist**2 - lateral**2, 0.0))
-            east = rng.random(n) < 0.5
-            target[:, 0] = spawn[:, 0] + np.where(east, dx, -dx)
-        else:
-            d = rng.normal(size=(n, 3))
-            d /= np.linalg.norm(d, axis=1, keepdims=True)
-            target = spawn + d * rng.uniform(self.min_dist_m, self.max_dist_m, size=n)[:, None]
+        d = rng.normal(size=(n, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        target = spawn + d * rng.uniform(self.min_dist_m, self.max_dist_m, size=n)[:, None]
+        return self._accepted(spawn, target)
+
+    def _corridor_numpy(self, u: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Corridor candidates from the draws ``u (8 n,)`` by array operations: the reference of
+        :func:`~hetnet_uav.sim.kernels.corridor_candidates` (same numbers to the bit)."""
+        lo, hi = self._lo, self._hi
+        spawn = lo + (hi - lo) * u[:3 * n].reshape(n, 3)
+        target = lo + (hi - lo) * u[3 * n:6 * n].reshape(n, 3)
+        lateral = np.sqrt((target[:, 1] - spawn[:, 1]) ** 2 + (target[:, 2] - spawn[:, 2]) ** 2)
+        dist = self.min_dist_m + (self.max_dist_m - self.min_dist_m) * u[6 * n:7 * n]  # Generator.uniform's form
+        dx = np.sqrt(np.maximum(dist**2 - lateral**2, 0.0))
+        east = u[7 * n:] < 0.5
+        target[:, 0] = spawn[:, 0] + np.where(east, dx, -dx)
+        return self._accepted(spawn, target)
+
+    def _accepted(self, spawn: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The candidate pairs that satisfy the region, distance and obstacle rules, in order."""
+        lo, hi = self._lo, self._hi
         dist = np.linalg.norm(target - spawn, axis=1)
         ok = ((target >= lo).all(1) & (target <= hi).all(1)
               & (dist >= self.min_dist_m) & (dist <= self.max_dist_m)
@@ -165,10 +190,11 @@ class Airspace:
         """``_spaced(pts, avoid ∪ placed)`` with ``avoid``'s cell list ``grid`` prebuilt (or None)."""
         if grid is None:
             return self._spaced(pts, np.concatenate([avoid, placed]))
-        from .kernels import spaced_from
+        from .kernels import spaced_candidates
 
-        ok = self._spaced(pts, placed)  # the few placed this call, and the earlier candidates
-        spaced_from(np.ascontiguousarray(pts, dtype=np.float64), *grid, self.d_safe_m, False, ok)
+        ok = np.empty(pts.shape[0], dtype=bool)
+        spaced_candidates(np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(placed, dtype=np.float64),
+                          *grid, self.d_safe_m, ok)
         return ok
 
     def _spaced_dense(self, pts: np.ndarray, avoid: np.ndarray) -> np.ndarray:

@@ -571,6 +571,83 @@ def spaced_from(pts, lo, h, dims, start, order, sp, d_safe, earlier_only, ok):  
 
 
 @njit(cache=True)
+def spaced_candidates(pts, placed, lo, h, dims, start, order, sp, d_safe, ok):  # pragma: no cover - compiled
+    """``ok[i]``: candidate i keeps ``d_safe`` from the cell list of the flying UAVs
+    (:func:`spacing_grid`), from every ``placed (p, 3)`` point and from every earlier
+    candidate ``j < i`` (rejected ones too): ``Airspace._spaced_split``'s rule. The cell list
+    goes first; only its few survivors (a crowded corridor rejects most) are then checked
+    pairwise, so no cell list of the candidates is built. Distances in the summation orders of
+    ``Airspace._spaced_dense`` (``np.linalg.norm`` for other sets, ``einsum`` among the candidates)."""
+    n = pts.shape[0]
+    for i in range(n):
+        ok[i] = True
+    spaced_from(pts, lo, h, dims, start, order, sp, d_safe, False, ok)
+    for i in range(n):
+        if not ok[i]:
+            continue
+        for q in range(placed.shape[0]):
+            dx = pts[i, 0] - placed[q, 0]
+            dy = pts[i, 1] - placed[q, 1]
+            dz = pts[i, 2] - placed[q, 2]
+            if not (math.sqrt(dx * dx + dy * dy + dz * dz) >= d_safe):
+                ok[i] = False
+                break
+        if not ok[i]:
+            continue
+        for j in range(i):
+            dx = pts[i, 0] - pts[j, 0]
+            dy = pts[i, 1] - pts[j, 1]
+            dz = pts[i, 2] - pts[j, 2]
+            if not (math.sqrt((dx * dx + dz * dz) + dy * dy) >= d_safe):
+                ok[i] = False
+                break
+
+
+@njit(cache=True)
+def corridor_candidates(u, lo, hi, min_dist_m, max_dist_m, obstacle_min_m, obstacle_max_m, spawn, target):  # pragma: no cover - compiled
+    """Corridor mission candidates from the uniform draws ``u (8 n,)``, the arithmetic of
+    ``Airspace._corridor_numpy`` to the bit: spawn ``lo + (hi - lo) u`` (draws 0..3n), a
+    lateral/altitude target the same way (3n..6n), mission distance ``min + (max - min) u``
+    (6n..7n), east if ``u < 0.5`` (7n..8n). Writes the accepted ``(spawn, target)`` pairs, in
+    order, into the first rows of ``spawn`` / ``target (n, 3)`` [m]; returns their count."""
+    n = spawn.shape[0]
+    n_obs = obstacle_min_m.shape[0]
+    cnt = 0
+    for i in range(n):
+        s0 = lo[0] + (hi[0] - lo[0]) * u[3 * i]
+        s1 = lo[1] + (hi[1] - lo[1]) * u[3 * i + 1]
+        s2 = lo[2] + (hi[2] - lo[2]) * u[3 * i + 2]
+        t1 = lo[1] + (hi[1] - lo[1]) * u[3 * n + 3 * i + 1]
+        t2 = lo[2] + (hi[2] - lo[2]) * u[3 * n + 3 * i + 2]
+        a, b = t1 - s1, t2 - s2
+        lateral = math.sqrt(a * a + b * b)
+        dist = min_dist_m + (max_dist_m - min_dist_m) * u[6 * n + i]
+        dx = math.sqrt(max(dist * dist - lateral * lateral, 0.0))
+        t0 = s0 + dx if u[7 * n + i] < 0.5 else s0 + (-dx)
+        if not (lo[0] <= t0 <= hi[0] and lo[1] <= t1 <= hi[1] and lo[2] <= t2 <= hi[2]):
+            continue
+        e0, e1, e2 = t0 - s0, t1 - s1, t2 - s2
+        d = math.sqrt((e0 * e0 + e1 * e1) + e2 * e2)  # np.linalg.norm's order over 3 components
+        if not (min_dist_m <= d <= max_dist_m):
+            continue
+        inside = False
+        for o in range(n_obs):
+            if ((obstacle_min_m[o, 0] <= s0 <= obstacle_max_m[o, 0] and obstacle_min_m[o, 1] <= s1 <= obstacle_max_m[o, 1]
+                 and obstacle_min_m[o, 2] <= s2 <= obstacle_max_m[o, 2])
+                    or (obstacle_min_m[o, 0] <= t0 <= obstacle_max_m[o, 0]
+                        and obstacle_min_m[o, 1] <= t1 <= obstacle_max_m[o, 1]
+                        and obstacle_min_m[o, 2] <= t2 <= obstacle_max_m[o, 2])):
+                inside = True
+                break
+        if inside:
+            continue
+        spawn[cnt, 0], spawn[cnt, 1], spawn[cnt, 2] = s0, s1, s2
+        target[cnt, 0], target[cnt, 1], target[cnt, 2] = t0, t1, t2
+        cnt += 1
+    return cnt
+
+
+@njit(cache=True)
 def spaced_grid(pts, avoid, d_safe, ok):  # pragma: no cover - compiled
     """``ok[i]``: point i keeps ``d_safe`` from every row of ``avoid`` and from every earlier
     point ``j < i`` of ``pts`` (the rule of ``Airspace._spaced``), over cell lists of edge >=
