@@ -164,3 +164,60 @@ def test_bootstrap_picks_only_actions_the_shield_allows():
     w = th.tensor([[0.0, 0.5, 0.5]])  # a zero weight must not turn -inf into NaN
     y_env = envelope_target(th.zeros(1, 3), th.zeros(1, 1), 1.0, w, q_sel, q_eval, allowed)
     assert th.allclose(y_env, th.full((1, 1, 3), float(minus_x)))
+
+
+def test_tensor_form_of_the_allowed_actions_equals_numpy():
+    """The bootstrap mask a GPU learner computes on its device: the numpy form's, on real
+    observations of a crowded corridor (many neighbours in range) and on the head-on pair."""
+    import torch as th
+
+    cfg = compose(["scenario.num_uavs=200"])
+    env = SwarmEnv(cfg)
+    env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    batches = []
+    for _ in range(40):
+        obs = env.step(rng.integers(0, env.n_actions, env.num_uavs))[0]
+        batches.append(obs)
+    shield = make_shield(cfg, env.obs_builder)
+    obs = np.concatenate(batches)
+    ref = shield.allowed_actions(obs)
+    got = shield.allowed_actions_tensor(th.as_tensor(obs)).numpy()
+    np.testing.assert_array_equal(got, ref)
+    assert 0.0 < ref.mean() < 1.0  # the shield both allows and forbids here
+    cfg2, env2, head_on = _head_on(gap_m=20.0)
+    shield2 = make_shield(cfg2, env2.obs_builder)
+    mask = shield2.allowed_actions(head_on)
+    np.testing.assert_array_equal(shield2.allowed_actions_tensor(th.as_tensor(head_on)).numpy(), mask)
+    assert not mask.all()  # +x is forbidden head-on
+
+
+def test_shielded_target_on_device_equals_the_cpu_path():
+    import torch as th
+
+    from hetnet_uav.learn.shield import ShieldMixin
+
+    cfg, env, obs = _head_on(gap_m=20.0)
+    holder = ShieldMixin()
+    holder.shield = make_shield(cfg, env.obs_builder)
+    q = th.randn(2, env.n_actions)
+    cpu = holder.shielded_next_q(th.as_tensor(obs), q)
+    holder.shield_on_device = True
+    dev = holder.shielded_next_q(th.as_tensor(obs), q)
+    assert th.equal(cpu, dev) and th.isinf(cpu).any()
+
+
+def test_shield_mask_stays_on_the_gpu():
+    """On CUDA the bootstrap mask is computed on the device (no host copy of the batch)."""
+    import torch as th
+
+    if not th.cuda.is_available():
+        pytest.skip("CUDA not available")
+    from hetnet_uav.learn.shield import ShieldMixin
+
+    cfg, env, obs = _head_on(gap_m=20.0)
+    holder = ShieldMixin()
+    holder.shield = make_shield(cfg, env.obs_builder)
+    allowed = holder.shield_allowed(th.as_tensor(obs, device="cuda"))
+    assert allowed.device.type == "cuda"
+    np.testing.assert_array_equal(allowed.cpu().numpy(), holder.shield.allowed_actions(obs))

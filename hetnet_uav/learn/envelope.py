@@ -472,7 +472,7 @@ class EnvelopeMORL(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
             q_sel = self.q_net(obs_rep, w_rep).view(b, n_w, -1, self.reward_dim) if self.double_q else q_eval
             allowed = None
             if self.shield is not None and self.shielded_target:  # bootstrap only from actions the shield lets the UAV fly in s'
-                allowed = th.as_tensor(self.shield.allowed_actions(obs.cpu().numpy()), device=obs.device)
+                allowed = self.shield_allowed(obs)
             discounts = getattr(replay_data, "discounts", None)
             discounts = self.gamma if discounts is None else discounts
             return envelope_target(replay_data.reward_vectors, replay_data.dones, discounts, weights, q_sel, q_eval,

@@ -124,6 +124,32 @@ class SeparationShield:
         allowed[~allowed.any(axis=1)] = True
         return np.repeat(allowed, self.num_nodes, axis=1)
 
+    def allowed_actions_tensor(self, obs: th.Tensor) -> th.Tensor:
+        """:meth:`allowed_actions` on a tensor ``(n, D)``, on its device (float64, the numpy
+        form's formulas): the bootstrap of a learner on a GPU masks its batch without copying
+        it to the host. ``(n, P * N)`` bool."""
+        o = obs.detach().to(th.float64)
+        n = o.shape[0]
+        vp = th.as_tensor(self.vel_p, dtype=th.float64, device=o.device)  # (P, 3)
+        vel = o[:, self.own + 3:self.own + 6] * self.v_scale
+        feat = o[:, self.nb:self.nb + 7 * self.k].reshape(n, self.k, 7)
+        present = feat[:, :, 6] > 0.5
+        r = feat[:, :, 0:3] * self.range_m
+        v_nb = feat[:, :, 3:6] * self.v_scale + vel[:, None, :]
+        r_dv = (r * v_nb).sum(dim=2)[:, :, None] - r @ vp.T
+        dv2 = (v_nb * v_nb).sum(dim=2)[:, :, None] - 2.0 * (v_nb @ vp.T) + (vp * vp).sum(dim=1)[None, None, :]
+        t_star = th.clamp(-r_dv / th.clamp(dv2, min=1e-12), 0.0, self.horizon_s)
+        d2 = (r * r).sum(dim=2)[:, :, None] + t_star * (2.0 * r_dv + t_star * dv2)
+        d = th.sqrt(th.clamp(d2, min=0.0)).transpose(1, 2)  # (n, P, K)
+        d_min = th.where(present[:, None, :], d, th.full_like(d, float("inf"))).amin(dim=2)  # K >= 1 (checked)
+        size = th.as_tensor(self.size_m, dtype=th.float64, device=o.device)
+        pos = (o[:, self.own:self.own + 3] + 1.0) * (0.5 * size)
+        after = pos[:, None, :] + vp[None, :, :] * self.horizon_s
+        inside = ((after >= self.bounds_margin_m) & (after <= size - self.bounds_margin_m)).all(dim=2)
+        allowed = (d_min >= self.margin_m) & inside
+        allowed = allowed | ~allowed.any(dim=1, keepdim=True)
+        return allowed.repeat_interleave(self.num_nodes, dim=1)
+
     # ------------------------------------------------------------------ the shield
     def __call__(self, obs, actions) -> np.ndarray:
         obs = np.asarray(obs)
@@ -168,6 +194,8 @@ class ShieldMixin:
     shield: SeparationShield | None = None
     #: bootstrap only from actions the shield allows in s' (``learner.shield.shielded_target``)
     shielded_target: bool = True
+    #: use the tensor form of the shield's mask on the CPU too (tests; off the CPU it always is)
+    shield_on_device: bool = False
 
     def apply_shield(self, observation, action):
         """``action`` with unsafe primitives replaced (unchanged without a shield)."""
@@ -185,9 +213,15 @@ class ShieldMixin:
         shielded update); unchanged without a shield."""
         if self.shield is None or not self.shielded_target:
             return next_q_select
-        allowed = th.as_tensor(self.shield.allowed_actions(next_observations.detach().cpu().numpy()),
-                               device=next_q_select.device)
-        return next_q_select.masked_fill(~allowed, float("-inf"))
+        return next_q_select.masked_fill(~self.shield_allowed(next_observations), float("-inf"))
+
+    def shield_allowed(self, observations: th.Tensor) -> th.Tensor:
+        """``(B, A)`` bool actions the shield lets through in a batch: the numpy form on the CPU
+        (the numbers every CPU run so far used), the tensor form on another device (no copy
+        of the batch to the host per gradient step), or with :attr:`shield_on_device`."""
+        if observations.device.type == "cpu" and not self.shield_on_device:
+            return th.as_tensor(self.shield.allowed_actions(observations.detach().cpu().numpy()))
+        return self.shield.allowed_actions_tensor(observations)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "shield"]  # rebuilt from the config at load
