@@ -355,6 +355,7 @@ def test_fig3d_m_axis_is_log_beyond_a_decade_and_linear_for_the_paper(tmp_path):
     line = _line(large, "ddqn")
     np.testing.assert_allclose(line.get_xdata(), [30, 100, 300, 1000])
     np.testing.assert_allclose(line.get_ydata(), [0.001 * m + 0.005 for m in (30, 100, 300, 1000)])  # seed mean
+    assert ax.get_yscale() == "linear"  # HO 0.03 ... 1.0: within two decades
     assert paper.axes[0].get_xscale() == "linear" and "log" not in paper.axes[0].get_xlabel()
     np.testing.assert_allclose(paper.axes[0].get_xticks(), [5, 10, 15, 20, 25, 30])
     forced = draw_figures(load_runs(tmp_path / "large"), m_scale="linear")[0]["fig3d_ho_prob_vs_uavs"]
@@ -375,3 +376,37 @@ def test_sweep_x_scale_rule():
         sweep_x_scale([0, 8], "log")
     with pytest.raises(ValueError, match="x_scale="):
         sweep_x_scale([1, 2], "logit")
+
+
+def test_fig3d_ho_axis_is_log_when_the_random_reference_dwarfs_the_rest(tmp_path):
+    """Random's 0.8 handovers per step beside ~0.002 would flatten every other line onto the
+    axis; the auto rule draws the probability on a log axis (the lines keep their values)."""
+    for method, ho in (("ddqn", 0.002), ("random", 0.8), ("hover_best_node", 0.0003)):
+        for m in (30, 100, 300, 1000):
+            kw = dict(method=method, seed=0, num_uavs=m, num_tbs=4)
+            ev = episode_table({"ho_prob": np.full(4, ho)}, phase="eval", **kw)
+            ep = episode_table({"transport_reward": np.arange(10.0)}, phase="train", **kw)
+            ov = [f"method={method}", "seed=0", f"scenario.num_uavs={m}"]
+            write_run(tmp_path / job_dirname(ov), episodes=ep, eval=ev, overrides=ov, **kw)
+    fig = draw_figures(load_runs(tmp_path))[0]["fig3d_ho_prob_vs_uavs"]
+    ax = fig.axes[0]
+    assert ax.get_yscale() == "log" and "log scale" in ax.get_ylabel()
+    np.testing.assert_allclose(_line(fig, "ddqn").get_ydata(), [0.002] * 4)
+    lo, hi = ax.get_ylim()
+    assert lo < 0.0003 and hi > 0.8  # every line inside the axis
+    linear = draw_figures(load_runs(tmp_path), ho_scale="linear")[0]["fig3d_ho_prob_vs_uavs"]
+    assert linear.axes[0].get_yscale() == "linear"
+
+
+def test_sweep_y_scale_rule():
+    from hetnet_uav.analysis.figures import LOG_Y_SPAN, sweep_y_scale
+
+    assert sweep_y_scale([0.0003, 0.002, 0.8]) == "log"
+    assert sweep_y_scale([0.01, 0.01 * LOG_Y_SPAN]) == "linear"  # exactly two decades: still linear
+    assert sweep_y_scale([0.0, 0.002, 0.8]) == "linear"  # a zero mean cannot sit on a log axis
+    assert sweep_y_scale([-1.6, 20.0]) == "linear" and sweep_y_scale([]) == "linear"
+    assert sweep_y_scale([np.nan, 0.001, 0.5]) == "log"  # NaN (a missing cell) is ignored
+    with pytest.raises(ValueError, match="positive"):
+        sweep_y_scale([0.0, 1.0], "log")
+    with pytest.raises(ValueError, match="y_scale="):
+        sweep_y_scale([1, 2], "symlog")

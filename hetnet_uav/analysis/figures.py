@@ -180,8 +180,29 @@ def sweep_x_scale(values: Sequence[float], x_scale: str = "auto") -> str:
     return "linear"
 
 
+#: ``y_scale="auto"`` draws a log y-axis when the plotted means span more than this factor:
+#: a handover probability of 0.8 (the random reference) beside 0.001-0.01 (every other policy)
+#: flattens the others onto the axis on a linear scale
+LOG_Y_SPAN = 100.0
+
+
+def sweep_y_scale(means: Sequence[float], y_scale: str = "auto") -> str:
+    """``linear`` or ``log`` for a y-axis through ``means``: ``auto`` is log when every finite
+    mean is > 0 and max / min > :data:`LOG_Y_SPAN` (two decades)."""
+    if y_scale not in X_SCALES:
+        raise ValueError(f"y_scale={y_scale!r}; allowed: {', '.join(X_SCALES)}")
+    vals = [float(v) for v in means if np.isfinite(v)]
+    if y_scale == "log" and vals and min(vals) <= 0:
+        raise ValueError(f"y_scale='log' needs positive values, got {min(vals):g}")
+    if y_scale != "auto":
+        return y_scale
+    if vals and min(vals) > 0 and max(vals) / min(vals) > LOG_Y_SPAN:
+        return "log"
+    return "linear"
+
+
 def plot_sweep(agg: pd.DataFrame, x: str, xlabel: str, ylabel: str, title: str, y_from_zero: bool = False,
-               notes: Sequence[str] = (), x_scale: str = "auto") -> Figure:
+               notes: Sequence[str] = (), x_scale: str = "auto", y_scale: str = "linear") -> Figure:
     """Mean vs ``x`` per method (``gid`` = method) with CI band (``gid`` = method + ``_ci``);
     reference policies thin, grey and dashed, without bands.
 
@@ -192,7 +213,10 @@ def plot_sweep(agg: pd.DataFrame, x: str, xlabel: str, ylabel: str, title: str, 
         notes: lines written under the axes (left-out settings).
         x_scale: ``auto`` (:func:`sweep_x_scale`), ``linear`` or ``log``; a log axis keeps
             one plain-number tick per swept value.
+        y_scale: ``linear``, ``log`` or ``auto`` (:func:`sweep_y_scale`); on a log axis the
+            interval bands are clipped at the axis' bottom and ``y_from_zero`` does not apply.
     """
+    y_log = sweep_y_scale(agg["mean"].to_numpy() if len(agg) else [], y_scale) == "log"
     fig, ax = _new_figure()
     learned_n = []
     for method in sorted(agg["method"].unique(), key=method_sort_key):
@@ -226,7 +250,10 @@ def plot_sweep(agg: pd.DataFrame, x: str, xlabel: str, ylabel: str, title: str, 
         ax.set_xlabel(f"{xlabel} (log scale)")
     if values:
         ax.set_xticks(values)
-    if y_from_zero:  # from 0, unless a mean lies below it (WR counts the handover penalty: it can be < 0)
+    if y_log:
+        ax.set_yscale("log", nonpositive="clip")
+        ax.set_ylabel(f"{ylabel}\n(log scale)")
+    elif y_from_zero:  # from 0, unless a mean lies below it (WR counts the handover penalty: it can be < 0)
         top = max(ax.get_ylim()[1], 1e-12)
         low = float(np.nanmin(agg["mean"].to_numpy())) if len(agg) else 0.0
         ax.set_ylim(bottom=min(0.0, low - 0.05 * (top - low)) if low < 0 else 0.0, top=top)
@@ -276,8 +303,8 @@ def _sweep_notes(runs: Sequence[RunRecord], fixed: str, fixed_value: int, x: str
 
 
 def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, reference_uavs: int = 20,
-                 reference_tbs: int = 4, notes: Optional[Dict[str, List[str]]] = None, m_scale: str = "auto"
-                 ) -> Tuple[Dict[str, Figure], Dict[str, str]]:
+                 reference_tbs: int = 4, notes: Optional[Dict[str, List[str]]] = None, m_scale: str = "auto",
+                 ho_scale: str = "auto") -> Tuple[Dict[str, Figure], Dict[str, str]]:
     """Draw Fig. 3a-d from the complete runs of ``runset``.
 
     Args:
@@ -291,6 +318,8 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
             settings it leaves out).
         m_scale: the M axis of Fig. 3d, ``auto`` (log beyond a decade: ``conf/exp/fig3d_large``),
             ``linear`` or ``log``.
+        ho_scale: the handover-probability axis of Fig. 3d, ``auto`` (log when the means span
+            more than two decades, e.g. with the random reference's 0.8), ``linear`` or ``log``.
 
     Returns:
         ``(figures, skipped)``: name -> Figure for the figures with data, and name -> reason
@@ -356,14 +385,15 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
         figures["fig3d_ho_prob_vs_uavs"] = plot_sweep(
             agg_d, "num_uavs", "Number of UAVs $M$", "Handover probability [handovers per control step]",
             f"(d) Handover probability vs number of UAVs, B = {b_d} TBSs", y_from_zero=True,
-            notes=notes["fig3d_ho_prob_vs_uavs"], x_scale=m_scale)
+            notes=notes["fig3d_ho_prob_vs_uavs"], x_scale=m_scale, y_scale=ho_scale)
     return figures, skipped
 
 
 # --------------------------------------------------------------------------- entry point
 def make_figures(dirs: Sequence[os.PathLike | str] | os.PathLike | str, out_dir: Optional[os.PathLike | str] = None,
                  smoothing_window: Optional[int] = None, reference_uavs: int = 20, reference_tbs: int = 4,
-                 formats: Sequence[str] = ("png", "pdf"), dpi: int = 150, m_scale: str = "auto") -> Dict[str, Path]:
+                 formats: Sequence[str] = ("png", "pdf"), dpi: int = 150, m_scale: str = "auto",
+                 ho_scale: str = "auto") -> Dict[str, Path]:
     """Regenerate Fig. 3a-d, ``summary.csv`` and ``summary.md`` from run / multirun directories.
 
     Args:
@@ -373,7 +403,7 @@ def make_figures(dirs: Sequence[os.PathLike | str] | os.PathLike | str, out_dir:
             (None: 10 % of the shortest curve).
         reference_uavs, reference_tbs: see :func:`draw_figures`.
         formats: image formats, each written as ``<name>.<format>``.
-        m_scale: the M axis of Fig. 3d (see :func:`draw_figures`).
+        m_scale, ho_scale: the M and handover-probability axes of Fig. 3d (see :func:`draw_figures`).
 
     Returns:
         file name -> path of every file written (``fig3a_transport_reward.png``, …,
@@ -396,7 +426,7 @@ def make_figures(dirs: Sequence[os.PathLike | str] | os.PathLike | str, out_dir:
     written: Dict[str, Path] = {}
     notes: Dict[str, List[str]] = {}
     figures, skipped = draw_figures(runset, smoothing_window, reference_uavs, reference_tbs, notes=notes,
-                                    m_scale=m_scale)
+                                    m_scale=m_scale, ho_scale=ho_scale)
     for name, fig in figures.items():
         for fmt in formats:
             path = out / f"{name}.{fmt}"

@@ -325,6 +325,9 @@ def _cmd_figures(argv: List[str]) -> int:
     parser.add_argument("--smoothing", type=int, default=None, help="moving-average window for training curves [UAV-episodes]")
     parser.add_argument("--m-scale", choices=("auto", "linear", "log"), default="auto",
                         help="Fig. 3d's M axis: auto = log when M spans more than a decade (fig3d_large)")
+    parser.add_argument("--ho-scale", choices=("auto", "linear", "log"), default="auto",
+                        help="Fig. 3d's handover-probability axis: auto = log when the means span more than "
+                             "two decades (the random reference's 0.8 beside ~0.005)")
     # run_dir=DIR, as every other command takes a run, is accepted too.
     argv = [a.split("=", 1)[1] if a.startswith(("run_dir=", "dir=")) else a for a in argv]
     args = parser.parse_args(argv)
@@ -335,6 +338,7 @@ def _cmd_figures(argv: List[str]) -> int:
         return EXIT_NOT_BUILT
     kwargs = {"smoothing_window": args.smoothing} if args.smoothing else {}
     kwargs["m_scale"] = args.m_scale
+    kwargs["ho_scale"] = args.ho_scale
     from hetnet_uav.experiment.progress import Heartbeat
 
     t0 = time.perf_counter()
