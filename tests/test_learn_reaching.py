@@ -58,12 +58,14 @@ def _reached(cfg, tmp_path, name) -> tuple[float, float]:
     return float(greedy.reached_target.mean()), float(pd.DataFrame(rows).reached_target.mean())
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("reward", [
-    "default",
-    pytest.param("paper_literal", marks=pytest.mark.xfail(strict=True, reason="the literal reward gives no signal")),
-])
-def test_ddqn_reaches_targets(tmp_path, reward):
+def check_ddqn_reaches_targets(tmp_path, reward: str) -> None:
+    """Train on ``env=<reward>`` and assert the margin (the paper-literal twin lives in
+    ``test_learn_reaching_literal.py``, so that ``--dist loadfile`` runs the two in parallel)."""
     cfg = compose(SCENARIO + BUDGET + ["method=ddqn", "seed=0", f"env={reward}"])
     greedy, rand = _reached(cfg, tmp_path, reward)
     assert greedy >= rand + REACH_MARGIN, f"{reward}: greedy reached {greedy:.2f} of flights, random {rand:.2f}"
+
+
+@pytest.mark.slow
+def test_ddqn_reaches_targets(tmp_path):
+    check_ddqn_reaches_targets(tmp_path, "default")
