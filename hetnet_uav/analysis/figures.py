@@ -164,20 +164,25 @@ LOG_AXIS_SPAN = 10.0
 X_SCALES = ("auto", "linear", "log")
 
 
+def _axis_scale(values: Sequence[float], scale: str, span: float, name: str) -> str:
+    """``linear`` or ``log`` for an axis through the finite ``values``: ``scale`` itself, or
+    for ``auto`` log when every value is > 0 and max / min > ``span``. ``name``: the argument
+    named in the errors."""
+    if scale not in X_SCALES:
+        raise ValueError(f"{name}={scale!r}; allowed: {', '.join(X_SCALES)}")
+    vals = [float(v) for v in values if np.isfinite(v)]
+    if scale == "log" and vals and min(vals) <= 0:
+        raise ValueError(f"{name}='log' needs positive values, got {min(vals):g}")
+    if scale != "auto":
+        return scale
+    return "log" if vals and min(vals) > 0 and max(vals) / min(vals) > span else "linear"
+
+
 def sweep_x_scale(values: Sequence[float], x_scale: str = "auto") -> str:
     """``linear`` or ``log`` for an axis through ``values``: ``auto`` is log when every value
     is > 0 and max / min > :data:`LOG_AXIS_SPAN` (more than a decade), so that M = 30 does not
     sit on top of M = 100 beside M = 1000; an axis through 0 (B = 0 TBSs) stays linear."""
-    if x_scale not in X_SCALES:
-        raise ValueError(f"x_scale={x_scale!r}; allowed: {', '.join(X_SCALES)}")
-    vals = [float(v) for v in values]
-    if x_scale == "log" and vals and min(vals) <= 0:
-        raise ValueError(f"x_scale='log' needs positive values, got {min(vals):g}")
-    if x_scale != "auto":
-        return x_scale
-    if vals and min(vals) > 0 and max(vals) / min(vals) > LOG_AXIS_SPAN:
-        return "log"
-    return "linear"
+    return _axis_scale(values, x_scale, LOG_AXIS_SPAN, "x_scale")
 
 
 #: ``y_scale="auto"`` draws a log y-axis when the plotted means span more than this factor:
@@ -189,16 +194,7 @@ LOG_Y_SPAN = 100.0
 def sweep_y_scale(means: Sequence[float], y_scale: str = "auto") -> str:
     """``linear`` or ``log`` for a y-axis through ``means``: ``auto`` is log when every finite
     mean is > 0 and max / min > :data:`LOG_Y_SPAN` (two decades)."""
-    if y_scale not in X_SCALES:
-        raise ValueError(f"y_scale={y_scale!r}; allowed: {', '.join(X_SCALES)}")
-    vals = [float(v) for v in means if np.isfinite(v)]
-    if y_scale == "log" and vals and min(vals) <= 0:
-        raise ValueError(f"y_scale='log' needs positive values, got {min(vals):g}")
-    if y_scale != "auto":
-        return y_scale
-    if vals and min(vals) > 0 and max(vals) / min(vals) > LOG_Y_SPAN:
-        return "log"
-    return "linear"
+    return _axis_scale(means, y_scale, LOG_Y_SPAN, "y_scale")
 
 
 def plot_sweep(agg: pd.DataFrame, x: str, xlabel: str, ylabel: str, title: str, y_from_zero: bool = False,
