@@ -267,3 +267,17 @@ def test_spaced_candidates_equal_the_dense_rule_on_a_lattice():
     sk.spaced_candidates(pts, placed, *sk.spacing_grid(flying, D_SAFE), D_SAFE, ok)
     np.testing.assert_array_equal(ok, sp._spaced_dense(pts, np.concatenate([flying, placed])))
     assert 0 < ok.sum() < len(pts)
+
+
+def test_spaced_candidates_with_many_survivors_use_the_cell_list_and_agree():
+    """A sparse avoid set lets most of 3,000 candidates through: the earlier-candidate check
+    then runs over a cell list (not O(n^2)) and still gives the dense rule's answer."""
+    sp = Airspace(compose([]).scenario)
+    rng = np.random.default_rng(4)
+    flying = rng.uniform([0, 480, 100], [960, 520, 140], (300, 3))
+    pts = rng.uniform([0, 480, 100], [960, 520, 140], (3000, 3))
+    placed = pts[:5] + [0.0, 0.0, 3.0]
+    ok = np.empty(len(pts), dtype=bool)
+    sk.spaced_candidates(pts, placed, *sk.spacing_grid(flying, D_SAFE), D_SAFE, ok)
+    np.testing.assert_array_equal(ok, sp._spaced_dense(pts, np.concatenate([flying, placed])))
+    assert ok.sum() > sk._SPACED_PAIRWISE_MAX and not ok.all()

@@ -570,18 +570,23 @@ def spaced_from(pts, lo, h, dims, start, order, sp, d_safe, earlier_only, ok):  
                         break
 
 
+_SPACED_PAIRWISE_MAX = 64  # survivors checked pairwise against the earlier candidates; beyond: a cell list
+
+
 @njit(cache=True)
 def spaced_candidates(pts, placed, lo, h, dims, start, order, sp, d_safe, ok):  # pragma: no cover - compiled
     """``ok[i]``: candidate i keeps ``d_safe`` from the cell list of the flying UAVs
     (:func:`spacing_grid`), from every ``placed (p, 3)`` point and from every earlier
     candidate ``j < i`` (rejected ones too): ``Airspace._spaced_split``'s rule. The cell list
-    goes first; only its few survivors (a crowded corridor rejects most) are then checked
-    pairwise, so no cell list of the candidates is built. Distances in the summation orders of
+    goes first; its few survivors (a crowded corridor rejects most) are then checked
+    pairwise, so no cell list of the candidates is built; beyond ``_SPACED_PAIRWISE_MAX``
+    survivors (a sparse airspace) the earlier candidates are searched over a cell list. Distances in the summation orders of
     ``Airspace._spaced_dense`` (``np.linalg.norm`` for other sets, ``einsum`` among the candidates)."""
     n = pts.shape[0]
     for i in range(n):
         ok[i] = True
     spaced_from(pts, lo, h, dims, start, order, sp, d_safe, False, ok)
+    survivors = 0
     for i in range(n):
         if not ok[i]:
             continue
@@ -592,6 +597,13 @@ def spaced_candidates(pts, placed, lo, h, dims, start, order, sp, d_safe, ok):  
             if not (math.sqrt(dx * dx + dy * dy + dz * dz) >= d_safe):
                 ok[i] = False
                 break
+        if ok[i]:
+            survivors += 1
+    if survivors > _SPACED_PAIRWISE_MAX:  # many survivors (a sparse airspace): a cell list, not O(n^2)
+        glo, gh, gdims, gstart, gorder, gsp = spacing_grid(pts, d_safe)
+        spaced_from(pts, glo, gh, gdims, gstart, gorder, gsp, d_safe, True, ok)
+        return
+    for i in range(n):
         if not ok[i]:
             continue
         for j in range(i):
