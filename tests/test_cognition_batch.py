@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hetnet_uav.cognition import edge_agent
+from hetnet_uav.cognition.backends import rule
 from hetnet_uav.cognition.backends.base import Completion, LLMBackend, Request, RequestBatch
 from hetnet_uav.cognition.backends.rule import RuleEdgeBackend
 from hetnet_uav.cognition.edge_agent import EdgeAgents
@@ -184,6 +185,24 @@ def test_rule_answer_cache_is_exact_and_bounded():
     batch = small.complete_batch(RequestBatch("edge", list(range(len(prompts))), prompts, 0.0))
     assert [c.text for c in batch] == [fresh.answer(p) for p in prompts]
     assert len(small._completions) <= 5
+
+
+@pytest.mark.parametrize("prompt", [
+    EDGE_ROLE + "\n[Current State]: s.\n[Historical Examples]: e.\n[Task]: t",  # the built layout
+    EDGE_ROLE + "\n[Current State]: s.\n[Historical Example]: one.",  # examples last, no newline
+    EDGE_ROLE + "\n[Current State]: s.\n[Task]: t\n[Historical Examples]: late.",  # examples elsewhere
+    EDGE_ROLE + "\n[Current State]: s.\n[Task]: t",  # no examples
+    EDGE_ROLE + "\n[Current State]: only",  # state last
+    EDGE_ROLE + "\n[Current State]: s.\n",  # trailing newline
+    "[Current State]: first.\n[Historical Examples]: e.",  # no role line
+    "x\n[Historical Examples]: e.\n[Current State]: s.",  # reordered
+    EDGE_ROLE + "\nno state",
+    "",
+])
+def test_rule_edge_lines_equal_the_generic_line_search(prompt):
+    """The rule backend's fast path for the built layout finds the same two lines as the scan."""
+    assert rule._edge_lines(prompt) == (rule._line_starting(prompt, "[Current State]"),
+                                        rule._line_starting(prompt, "[Historical Example"))
 
 
 def test_parse_cache_is_bounded_and_read_only(monkeypatch):

@@ -116,6 +116,7 @@ class CognitiveSwarmEnv:
         self._int_start = np.zeros(m, dtype=np.int64)  # step the slot's interval sums started
         self._have_interval = np.zeros(m, dtype=bool)
         self._everyone = np.arange(m)
+        self._caller_json = [f'{u}, "caller_name": "UAV-{u}"'.encode("utf-8") for u in range(m)]  # transcript
         self._no_crash = np.zeros(m, dtype=bool)
         self._no_crash.flags.writeable = False
         self._haps_reward_sum, self._haps_reward_n = 0.0, 0
@@ -473,27 +474,42 @@ class CognitiveSwarmEnv:
         lines = [] if self.transcript.has_file else None
         dicts = [] if self.transcript.keep else None
         line_of = None  # built at the first applied call (not for a step that only discards)
-        ok_idx, ok_w, fails, applied = [], [], [], []
+        ok_idx, ok_code, fails, applied = [], [], [], []
+        ok_w: list = []  # the distinct applied weights; ok_code[j] is the row of ok_idx[j]
+        by_completion: dict = {}  # id(completion) -> (answer info, parse, row in ok_w or -1, failure)
         callers, comps, answer_info = b.requests.callers, b.completions, self._answer_json.get
         for i, discarded in zip(pos, disc):
             if discarded:
                 self.totals["discarded"] += 1
-                self._record_into(self._batch_resolution(b, i, "discarded", step), None, None, lines, dicts)
+                if lines is not None:
+                    if line_of is None:
+                        line_of = self._batch_line_maker(b, step)
+                    line_of(i, comps[i], None, lines, True)
+                if dicts is not None:
+                    dicts.append(self._record_dict(self._batch_resolution(b, i, "discarded", step), None, None))
                 continue
             c, u = comps[i], callers[i]
             applied.append(u)
-            text = c.text
-            if text is not None:
-                info = answer_info(text) or self._answer_info(text)
-                p = info[0]
-                if p.weights is not None:
-                    ok_idx.append(u)
-                    ok_w.append(p.weights)
+            known = by_completion.get(id(c))  # equal answers often share one completion (b holds them)
+            if known is None:
+                text = c.text
+                if text is None:
+                    known = (None, None, -1, "error")
                 else:
-                    fails.append((i, u, p.status))
+                    info = answer_info(text) or self._answer_info(text)
+                    p = info[0]
+                    if p.weights is not None:
+                        known = (info, p, len(ok_w), None)
+                        ok_w.append(p.weights)
+                    else:
+                        known = (info, p, -1, p.status)
+                by_completion[id(c)] = known
+            info, p, row, failure = known
+            if row >= 0:
+                ok_idx.append(u)
+                ok_code.append(row)
             else:
-                info, p = None, None
-                fails.append((i, u, "error"))
+                fails.append((i, u, failure))
             if lines is not None:
                 if line_of is None:
                     line_of = self._batch_line_maker(b, step)
@@ -508,7 +524,7 @@ class CognitiveSwarmEnv:
             np.add.at(self.flight_latency_n, applied, 1)
         self.transcript.write_lines(lines, dicts, count=len(pos))
         if ok_idx:
-            self.env.set_weights(np.asarray(ok_w), np.asarray(ok_idx, dtype=np.int64))
+            self.env.set_weights(np.asarray(ok_w)[ok_code], np.asarray(ok_idx, dtype=np.int64))
             self._applied_idx.extend(ok_idx)
             self.totals["edge_applied"] += len(ok_idx)
 
@@ -530,39 +546,52 @@ class CognitiveSwarmEnv:
         self._feed_breaker_counts(self.edge_breaker, successes, failed)
 
     def _batch_line_maker(self, b, step: int):
-        """``line(i, completion, answer_info, out)``: appends to ``out`` the transcript line of applied
-        call ``i`` of batch ``b`` resolved at ``step`` (the UTF-8 of ``json_line(self._record_dict(...))``)
-        in three chunks, joined by the one write."""
+        """``line(i, completion, answer_info, out, discarded=False)``: appends to ``out`` the
+        transcript line of call ``i`` of batch ``b`` decided at ``step`` (the UTF-8 of
+        ``json_line(self._record_dict(...))``, applied or discarded) in three chunks, joined by
+        the one write. What only the caller or only the answer decides is encoded once: per
+        UAV for the run, per completion (equal answers share one) for the batch."""
         backend = self.edge_backend
         enc = json_line  # constants through the encoder itself
         head = (f'{{"session": {json_str(self.session)}, "reset": {int(self._resets)}, '
-                f'"tier": {json_str("edge")}, "caller": ')
-        mid = (f', "request_step": {b.request_step}, "resolved_step": {step}, "applied_step": {step}, '
-               f'"prompt": ')
-        wall = json_float(round(float(b.wall_latency_s), 6))
-        tail = (f', "sim_latency_s": {json_float(round(float((step - b.request_step) * self.dt_s), 9))}, '
-                f'"backend": {enc(getattr(backend, "name", None))[:-1]}, '
-                f'"model": {enc(getattr(backend, "model", None))[:-1]}, "attempts": ')
-
+                f'"tier": {json_str("edge")}, "caller": ').encode("utf-8")
         t = json_float(round(float(b.requests.sim_time_s), 9))
+        mid = f', "sim_time_s": {t}, "request_step": {b.request_step}, "resolved_step": {step}, '
+        mid_applied = (mid + f'"applied_step": {step}, "prompt": ').encode("utf-8")
+        mid_discarded = (mid + '"applied_step": null, "prompt": ').encode("utf-8")
+        wall = json_float(round(float(b.wall_latency_s), 6))
+        backend_model = (f'"backend": {enc(getattr(backend, "name", None))[:-1]}, '
+                         f'"model": {enc(getattr(backend, "model", None))[:-1]}, "attempts": ')
+        sim_latency = json_float(round(float((step - b.request_step) * self.dt_s), 9))
         callers, prompts, encode_prompt = b.requests.callers, b.requests.prompts, self._edge_prompt_json
+        caller_json = self._caller_json
+        tails: dict = {}  # (id(completion), discarded) -> its bytes after the hash (b holds the completions)
 
-        def line(i: int, c, info, out: list) -> None:
-            u, prompt = callers[i], prompts[i]
-            if info is None:  # no answer text: an error
+        def answer_tail(c, info, discarded: bool) -> bytes:
+            if discarded:
+                answer, parsed, outcome, failure = json_str(c.text), "null", '"discarded"', "false"
+            elif info is None:  # no answer text: an error
                 answer, parsed, outcome, failure = "null", "null", '"error"', "true"
             else:
                 _, answer, parsed, outcome, failure = info
-            name = '"HAPS"' if u < 0 else f'"UAV-{u}"'
             attempts = c.attempts if type(c.attempts) is int else enc(c.attempts)[:-1]
-            prompt_json, sha = encode_prompt(prompt)
-            out.append(f'{head}{u}, "caller_name": {name}, "sim_time_s": {t}{mid}'.encode("utf-8"))
+            return (
+                f'", "answer": {answer}, "error": {json_str(c.error)}, "parsed": {parsed}, '
+                f'"outcome": {outcome}, "failure": {failure}, "wall_latency_s": {wall}, '
+                f'"sim_latency_s": {"null" if discarded else sim_latency}, {backend_model}{attempts}}}\n'
+            ).encode("utf-8")
+
+        def line(i: int, c, info, out: list, discarded: bool = False) -> None:
+            u = callers[i]
+            key = (id(c), discarded)
+            tail = tails.get(key)
+            if tail is None:
+                tail = tails[key] = answer_tail(c, info, discarded)
+            prompt_json, sha = encode_prompt(prompts[i])
+            who = caller_json[u] if 0 <= u < len(caller_json) else f'{u}, "caller_name": "UAV-{u}"'.encode("utf-8")
+            out.append(head + who + (mid_discarded if discarded else mid_applied))
             out.append(prompt_json)
-            out.append((
-                f', "prompt_sha256": "{sha}", "answer": {answer}, "error": {json_str(c.error)}, '
-                f'"parsed": {parsed}, "outcome": {outcome}, "failure": {failure}, "wall_latency_s": {wall}'
-                f'{tail}{attempts}}}\n'
-            ).encode("utf-8"))
+            out.append(b', "prompt_sha256": "' + sha.encode("ascii") + tail)
 
         return line
 

@@ -65,7 +65,7 @@ import re
 
 import numpy as np
 
-from ..prompts import DIRECTIVES, format_weights
+from ..prompts import DIRECTIVES, EDGE_ROLE, format_weights
 from .base import Completion, LLMBackend, Request, RequestBatch
 
 _STATE = re.compile(
@@ -107,6 +107,29 @@ def _line_starting(text: str, head: str):
     return text[start:] if end < 0 else text[start:end]
 
 
+_STATE_HEAD = "[Current State]"
+_EXAMPLES_HEAD = "[Historical Example"
+_EDGE_HEAD = EDGE_ROLE + "\n" + _STATE_HEAD  # how the edge prompts of .prompts start
+
+
+def _edge_lines(prompt: str) -> tuple:
+    """``(_line_starting(prompt, "[Current State]"), _line_starting(prompt, "[Historical Example"))``,
+    found without scanning the role line when the prompt has the layout of
+    :func:`..prompts.build_edge_prompt` (role, state, examples, task: the role line starts with
+    neither head, so the next lines are the first that do)."""
+    if not prompt.startswith(_EDGE_HEAD):
+        return _line_starting(prompt, _STATE_HEAD), _line_starting(prompt, _EXAMPLES_HEAD)
+    start = len(EDGE_ROLE) + 1
+    end = prompt.find("\n", start)
+    if end < 0:
+        return prompt[start:], None
+    state = prompt[start:end]
+    if not prompt.startswith(_EXAMPLES_HEAD, end + 1):
+        return state, _line_starting(prompt, _EXAMPLES_HEAD)
+    stop = prompt.find("\n", end + 1)
+    return state, prompt[end + 1:] if stop < 0 else prompt[end + 1:stop]
+
+
 def table_weights(neighbour: str, link: str, target: str) -> np.ndarray:
     """The edge table above for one descriptor triple."""
     for (n, lk, t), w in EDGE_TABLE.items():
@@ -134,12 +157,12 @@ class RuleEdgeBackend(LLMBackend):
         self._completions: dict[str, Completion] = {}  # answer text -> one shared (frozen) Completion
 
     def answer(self, prompt: str) -> str:
-        state = _line_starting(prompt, "[Current State]")
+        state, examples = _edge_lines(prompt)
         m = _STATE.search(prompt if state is None else state)
         if m is None:
             return "I cannot read the current state."
         target, neighbour, link = m.group(1), m.group(2) or "Safe", m.group(3)
-        examples = (_line_starting(prompt, "[Historical Example") or "") if self.blend > 0.0 else ""
+        examples = (examples or "") if self.blend > 0.0 else ""
         key = (neighbour, link, target, examples)
         text = self._cache.get(key)
         if text is None:
