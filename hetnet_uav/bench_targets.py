@@ -44,8 +44,9 @@ TARGETS = (
     Target("radio_step", 30, ">=", 200e3, source="README"),
     Target("env_step", 30, ">=", 20e3, "dyn", source="README"),
     Target("env_step_cpu", 1000, ">=", 100e3, "dyn", source="issue 14"),
-    # flat per-UAV cost: M = 3000 at least the M = 300 figure (101k: the issue's measurement)
-    Target("env_step_cpu", 3000, ">=", 101e3, "dyn", same_run_m=300, source="issue 14"),
+    # flat per-UAV cost: M = 3000 at least the M = 300 figure (101k: the issue's measurement),
+    # from windows the two M measured in turns (a drifting host skews M measured one after the other)
+    Target("env_step_cpu_best", 3000, ">=", 101e3, "dyn", same_run_m=300, source="issue 14"),
     Target("cognition_overhead_threshold", 30, "<=", 10.0, source="README"),
     Target("cognition_overhead_threshold", 1000, "<=", 15.0, source="issue 14"),
 )

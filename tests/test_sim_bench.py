@@ -50,3 +50,16 @@ def test_env_bench_reports_speed_split_and_peak_rss():
     assert [r["bench"] for r in recs] == ["env_step", "env_step_cpu", "env_step_sim_us", "env_step_radio_us",
                                           "env_step_env_us", "env_peak_rss_mb"]
     assert recs[-1]["value"] > 0 and recs[-1]["unit"].startswith("MB")
+
+
+def test_env_bench_with_several_m_adds_interleaved_best_windows():
+    from hetnet_uav.bench_targets import TARGETS
+    from hetnet_uav.env.bench import run as env_run
+
+    recs = env_run(num_uavs=(3, 2), steps=10)
+    best = [r for r in recs if r["bench"] == "env_step_cpu_best"]
+    assert [r["num_uavs"] for r in best] == [2, 3] and all(r["value"] > 0 for r in best)
+    assert "best of 5 interleaved windows of 2 steps" in best[0]["unit"]
+    assert len(recs) == 2 * 6 + 2  # the sequential records of each M, then the interleaved ones
+    flat = [t for t in TARGETS if t.same_run_m is not None]
+    assert [(t.bench, t.num_uavs, t.same_run_m) for t in flat] == [("env_step_cpu_best", 3000, 300)]

@@ -9,7 +9,13 @@
   vector step goes (swarm step + respawn, radio step + reset_uavs, the rest: override,
   observations, rewards, metrics), in microseconds per vector step;
 - ``env_peak_rss_mb``: the process's peak resident set size after this M [MB]
-  (``getrusage``; a peak, so with M ascending it is the figure of the largest M so far).
+  (``getrusage``; a peak, so with M ascending it is the figure of the largest M so far);
+- ``env_step_cpu_best`` (when several M are asked): UAV-steps per CPU second of the fastest of
+  ``windows`` short windows per M, the M taking turns window by window. A shared host's speed
+  drifts by tens of percent within a minute, so the M measured one after the other in the
+  pass above can be compared only roughly; taking turns gives every M the same fast and slow
+  phases, and the best window is each M's figure on the quiet host. The flat-cost target
+  (M = 3000 against M = 300) reads these.
 
 ``scenarios`` (``--scenarios``) runs every M in each ``scenario=`` option (the backend
 column then reads ``dyn, <scenario>``): the congested corridor takes about 5,800 UAVs at
@@ -69,6 +75,8 @@ def run(num_uavs=(5, 10, 20, 30), quick: bool = False, num_tbs: int = 4, backend
         label = backend if sc is None else f"{backend}, {sc}"
         extra = tuple(overrides) + (() if sc is None else (f"scenario={sc}",))
         records += _run_scenario(num_uavs, quick, num_tbs, backend, steps, extra, label)
+        if len(set(int(m) for m in num_uavs)) > 1:
+            records += _interleaved(num_uavs, quick, num_tbs, backend, steps, extra, label)
     if profile:
         _profile(int(max(num_uavs)), num_tbs, backend, steps or (200 if quick else 2000), overrides)
     return records
@@ -113,6 +121,33 @@ def _run_scenario(num_uavs, quick, num_tbs, backend, steps, overrides, label) ->
         env.close()
         records.append({"bench": "env_peak_rss_mb", **base, "value": peak_rss_mb(), "unit": "MB (process peak)"})
     return records
+
+
+def _interleaved(num_uavs, quick, num_tbs, backend, steps, overrides, label, windows: int = 5) -> list[dict]:
+    """``env_step_cpu_best`` per M: the best of ``windows`` windows, the M taking turns (module doc)."""
+    n_win = max((steps or (200 if quick else 2000)) // windows, 1)
+    sizes = sorted(set(int(m) for m in num_uavs))
+    envs, actions = {}, {}
+    for m in sizes:
+        env = _make_env(m, num_tbs, backend, overrides)
+        env.reset(seed=1)
+        acts = np.random.default_rng(1).integers(0, env.n_actions, (50 + windows * n_win, m))
+        for a in acts[:50]:  # warm-up
+            env.step(a)
+        envs[m], actions[m] = env, acts[50:]
+    best = dict.fromkeys(sizes, 0.0)
+    for w in range(windows):
+        for m in sizes:
+            env = envs[m]
+            c0 = time.process_time()
+            for a in actions[m][w * n_win:(w + 1) * n_win]:
+                env.step(a)
+            best[m] = max(best[m], n_win * m / max(time.process_time() - c0, 1e-9))
+    for env in envs.values():
+        env.close()
+    unit = f"UAV-steps/CPU-s (best of {windows} interleaved windows of {n_win} steps)"
+    return [{"bench": "env_step_cpu_best", "backend": label, "num_uavs": m, "value": best[m], "unit": unit}
+            for m in sizes]
 
 
 def _profile(m: int, num_tbs: int, backend: str, n_steps: int, overrides=()) -> None:
