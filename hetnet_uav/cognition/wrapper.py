@@ -588,7 +588,8 @@ class CognitiveSwarmEnv:
             if tail is None:
                 tail = tails[key] = answer_tail(c, info, discarded)
             prompt_json, sha = encode_prompt(prompts[i])
-            who = caller_json[u] if 0 <= u < len(caller_json) else f'{u}, "caller_name": "UAV-{u}"'.encode("utf-8")
+            who = caller_json[u] if 0 <= u < len(caller_json) else (
+                f'{u}, "caller_name": "HAPS"' if u < 0 else f'{u}, "caller_name": "UAV-{u}"').encode("utf-8")
             out.append(head + who + (mid_discarded if discarded else mid_applied))
             out.append(prompt_json)
             out.append(b', "prompt_sha256": "' + sha.encode("ascii") + tail)
