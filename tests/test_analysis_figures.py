@@ -294,6 +294,29 @@ def test_budget_named_and_naive_controller_kept_apart(tmp_path):
     assert "3,000,000" in summary and summary.count("(reference)") >= 2 and "– (no training)" in summary
 
 
+def test_sweep_figure_says_where_the_budget_is_shorter_than_one_flight(tmp_path):
+    """10^6 transitions at M = 1000 are 1,000 vector steps, less than a 1,200-step flight:
+    Fig. 3d says so; at M = 30 (33,333 steps) it does not."""
+    from hetnet_uav.analysis.figures import draw_figures, short_budget_note
+    from hetnet_uav.analysis.loading import load_runs
+    from hetnet_uav.analysis.synthetic import episode_table, write_run
+
+    for m in (30, 1000):
+        kw = dict(method="ddqn", seed=0, num_uavs=m, num_tbs=4)
+        run = write_run(tmp_path / f"m{m}", episodes=episode_table({"ho_prob": [0.01] * 5}, phase="train", **kw),
+                        eval=episode_table({"ho_prob": [0.01]}, phase="eval", **kw),
+                        train={"total_uav_steps": 1_000_000, "profile": "quick"}, **kw)
+        cfg_file = run / ".hydra" / "config.yaml"
+        cfg_file.write_text(cfg_file.read_text().replace("scenario:", "scenario:\n  t_max_s: 60.0", 1))
+    runs = load_runs([tmp_path]).complete
+    assert short_budget_note(runs) == "budget shorter than one flight of T_max = 1200 steps at M = 1000 (1,000 steps per UAV)"
+    assert short_budget_note([r for r in runs if r.num_uavs == 30]) is None
+    notes: dict = {}
+    figs, _ = draw_figures(load_runs([tmp_path]), notes=notes)
+    assert "fig3d_ho_prob_vs_uavs" in figs
+    assert any("M = 1000 (1,000 steps per UAV)" in n for n in notes["fig3d_ho_prob_vs_uavs"])
+
+
 def test_survival_axis_and_bands_end_at_t_max(tmp_path):
     """Survival is bounded by T_max: a wide 2-seed band is clipped there and the axis ends at 1.05 T_max."""
     from hetnet_uav.analysis.figures import draw_figures

@@ -279,11 +279,28 @@ def budget_note(runs: Sequence[RunRecord]) -> str:
     return "training budget: " + " / ".join(parts) + " UAV transitions per run; references do not train"
 
 
+def short_budget_note(runs: Sequence[RunRecord]) -> Optional[str]:
+    """Where a learned run's budget is shorter than one flight: ``budget / M`` vector steps
+    below T_max (each of the M UAVs gains that many steps of experience), e.g. at M = 1000
+    with 10^6 transitions, 1,000 steps against a 1,200-step flight. None when no run is."""
+    short = sorted({(r.num_uavs, r.budget_uav_steps // max(r.num_uavs, 1), r.t_max_steps) for r in runs
+                    if r.budget_uav_steps is not None and r.t_max_steps
+                    and r.budget_uav_steps // max(r.num_uavs, 1) < r.t_max_steps})
+    if not short:
+        return None
+    parts = [f"M = {m} ({steps:,} steps per UAV)" for m, steps, _ in short]
+    t_max = _fmt_values([t for _, _, t in short])
+    return f"budget shorter than one flight of T_max = {t_max} steps at " + ", ".join(parts)
+
+
 def _sweep_notes(runs: Sequence[RunRecord], fixed: str, fixed_value: int, x: str, fixed_sym: str, x_sym: str,
                  agg: pd.DataFrame) -> List[str]:
     """Name what a sweep figure leaves out: runs at another M (3c) / B (3d), and x values a
     method lacks while others have them."""
     notes = []
+    short = short_budget_note([r for r in runs if getattr(r, fixed) == fixed_value])
+    if short:
+        notes.append(short)
     other = [r for r in runs if getattr(r, fixed) != fixed_value]
     if other:
         notes.append(f"drawn at {fixed_sym} = {fixed_value}; left out {len(other)} runs at {fixed_sym} = "
