@@ -5,7 +5,9 @@
 # Its cost on 2 cores and on a Ray cluster: README, "Sweeps and clusters". The figure's M axis is
 # log-scaled (uav-hier figures --m-scale auto: the swept M span more than a decade).
 # At M = 1000, 10^6 transitions are 1,000 vector steps (50 s), shorter than one flight (60 s):
-# docs/figures/summary_fig3d_large_s0.md (one seed of every method, measured job times, 2026-12-21).
+# docs/figures/summary_fig3d_large.md (three seeds of every method, 2026-12-21; seed 0's
+# undisturbed job times: summary_fig3d_large_s0.md). The references do not train, so their
+# seeds 1-2 repeat seed 0 exactly.
 defaults:
   - override /hydra/launcher: local
   - override /train: quick
