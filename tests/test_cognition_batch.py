@@ -12,7 +12,7 @@ from hetnet_uav.cognition.backends import rule
 from hetnet_uav.cognition.backends.base import Completion, LLMBackend, Request, RequestBatch
 from hetnet_uav.cognition.backends.rule import RuleEdgeBackend
 from hetnet_uav.cognition.edge_agent import EdgeAgents
-from hetnet_uav.cognition.prompts import EDGE_ROLE
+from hetnet_uav.cognition.prompts import EDGE_ROLE, is_plain
 from hetnet_uav.cognition.scheduler import CallScheduler, TicketBatch
 from hetnet_uav.cognition.transcript import (
     PromptEncoder,
@@ -205,6 +205,42 @@ def test_rule_edge_lines_equal_the_generic_line_search(prompt):
                                         rule._line_starting(prompt, "[Historical Example"))
 
 
+def _general_answer(backend, prompt):
+    """The rule answer through the line search and ``_STATE`` (the path before the fast match)."""
+    state = rule._line_starting(prompt, "[Current State]")
+    m = rule._STATE.search(prompt if state is None else state)
+    if m is None:
+        return "I cannot read the current state."
+    ex = rule._line_starting(prompt, "[Historical Example") or ""
+    return backend._weights_text(m.group(2) or "Safe", m.group(3), m.group(1), ex)
+
+
+_S = "[Current State]: Distance to target is Near. Neighbor UAV-7 is in the Critical zone (3.1m). Network link to TBS-2 is Degraded."
+_E = "[Historical Example]: When Neighbor was Critical and Link was Degraded, optimal weights were (0.1, 0.2, 0.7) to x."
+
+
+@pytest.mark.parametrize("prompt", [
+    "\n".join([EDGE_ROLE, _S, _E, "[Task]: t"]),  # the built layout
+    "\n".join([EDGE_ROLE, _S, _E]),  # examples last
+    "\n".join([EDGE_ROLE, _S + " more", _E]),  # text after the state: the match must end the line
+    "\n".join([EDGE_ROLE, "[Current State]: junk. " + _S[17:], _E]),  # state found later in the line
+    # a state line cut short: the rest of the pattern is on the next line (no match within the line)
+    "\n".join([EDGE_ROLE, _S[:_S.index("(") + 5], "x). Network link to HAPS is Stable.", _E]),
+    "\n".join([EDGE_ROLE, _S.replace("Neighbor UAV-7 is in the Critical zone (3.1m)",
+                                      "No neighbor UAV is within range"), _E]),
+    "\n".join([EDGE_ROLE, _S[:_S.index("Neighbor")] + "No neighbor UAV is within ",
+                "range. Network link to HAPS is Stable.", _E]),
+    "\n".join([EDGE_ROLE, _S, "[Task]: t", _E]),  # examples not next
+    "\n".join([EDGE_ROLE, _S]),  # no examples
+    "\n".join([EDGE_ROLE, _S.replace("TBS-2", "TBS 2"), _E]),  # a name with a space
+])
+@pytest.mark.parametrize("blend", [0.0, 0.5])
+def test_rule_fast_match_answers_as_the_general_path(prompt, blend):
+    """The one-match path for the built layout gives the line search's answer, or steps aside."""
+    backend = RuleEdgeBackend(example_blend=blend)
+    assert backend.answer(prompt) == _general_answer(backend, prompt)
+
+
 def test_parse_cache_is_bounded_and_read_only(monkeypatch):
     monkeypatch.setattr(edge_agent, "CACHE_SIZE", 3)
     agents = EdgeAgents(cfg_for(num_uavs=2), 2)
@@ -239,9 +275,19 @@ def test_fast_prompts_equal_the_reference(monkeypatch):
     idx = np.arange(m)
     slots, found = mem.retrieve(idx, agents.kinematic_state(snap), agents.k)
     assert found.any() and not found.all() and not found.any(axis=1).all()
-    fast = agents._prompts_fast(idx, sem, slots, found, snap["node_names"])
+    fast, bodies = agents._prompts_fast(idx, sem, slots, found, snap["node_names"])
     assert fast == agents._prompts_reference(idx, sem, slots, found, snap["node_names"])
     assert any("Neighbor UAV-" in p for p in fast) and any("No neighbor" in p for p in fast)
+    # the bodies the transcript writes without escaping: the prompts after the role line, plain
+    assert [EDGE_ROLE + "\n" + s for s in bodies] == fast and all(is_plain(s) for s in bodies)
+    enc = PromptEncoder(EDGE_ROLE + "\n")
+    assert [enc.plain_body(s) for s in bodies] == [enc(p) for p in fast]
+    # a node name that JSON must escape: no bodies (the prompts are escaped as usual)
+    names = list(snap["node_names"])
+    names[int(env.serving[0])] = 'TBS "north"'
+    fast2, bodies2 = agents._prompts_fast(idx, sem, slots, found, names)
+    assert bodies2 is None and 'TBS "north"' in fast2[0]
+    assert fast2 == agents._prompts_reference(idx, sem, slots, found, names)
 
 
 @pytest.mark.parametrize("prompt", [
@@ -256,6 +302,22 @@ def test_prompt_encoder_equals_json_and_sha256(prompt):
     text, sha = enc(prompt)
     assert text == json_str(prompt).encode("utf-8") == json.dumps(prompt, ensure_ascii=False).encode("utf-8")
     assert sha == prompt_hash(prompt)
+
+
+@pytest.mark.parametrize("text,plain", [
+    ("[Current State]: a.\n[Task]: b", True),
+    ("".join(chr(c) for c in range(0x20, 0x7F) if chr(c) not in '"\\') + "\n\n", True),
+    ("", True),
+    ('say "x"', False), ("back\\slash", False), ("tab\tx", False), ("cr\rx", False), ("\x01", False),
+    ("\x7f", False), ("é", False), ("α", False), ("x\n\u2028", False),
+])
+def test_plain_bodies_encode_as_json_without_escaping(text, plain):
+    """:func:`is_plain` admits only text whose JSON is itself with ``\\n`` for newlines."""
+    assert is_plain(text) is plain
+    if plain:
+        body_json, sha = PromptEncoder(EDGE_ROLE + "\n").plain_body(text)
+        assert body_json == json.dumps(EDGE_ROLE + "\n" + text, ensure_ascii=False).encode("utf-8")
+        assert sha == prompt_hash(EDGE_ROLE + "\n" + text)
 
 
 def test_background_compression_keeps_every_record(tmp_path):

@@ -19,6 +19,7 @@ is not prompted again.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -32,6 +33,7 @@ from .prompts import (
     build_edge_prompt,
     edge_current_state,
     edge_examples_section,
+    is_plain,
 )
 from .semantics import (
     HANDOVER,
@@ -50,6 +52,10 @@ CACHE_SIZE = 65536  # entries of each string / parse cache below (cleared when f
 _STATE_HEAD = tuple(f"[Current State]: Distance to target is {t}. " for t in TARGET_STATES)
 _LINK_TAIL = tuple(f" is {lk}." for lk in LINK_STATES)
 _NO_NEIGHBOUR = "No neighbor UAV is within sensing range (Safe zone)."
+_ROLE_LINE = EDGE_ROLE + "\n"
+# the fixed words of a fast prompt body (numbers and UAV ids are plain too)
+_PLAIN_PARTS = all(is_plain(s) for s in (*_STATE_HEAD, *_LINK_TAIL, *NEIGHBOUR_ZONES, _NO_NEIGHBOUR, EDGE_TASK,
+                                         " Network link to ", "Neighbor UAV-", " is in the ", " zone (", "m)."))
 
 
 @dataclass
@@ -60,6 +66,8 @@ class EdgeTick:
     prompts: list[str]
     semantic: SemanticState
     triggered: np.ndarray  # (M,) bool, before removing busy UAVs
+    # prompts[r] == EDGE_ROLE + "\n" + bodies[r], each body plain (:func:`is_plain`), or None
+    bodies: Optional[list[str]] = None
 
 
 class EdgeAgents:
@@ -92,6 +100,8 @@ class EdgeAgents:
         self.fast_prompts = True  # False: build prompts one at a time (the reference path)
         self._sentences: dict[int, str] = {}  # example code -> sentence
         self._lines: dict[bytes, str] = {}  # (K,) example codes -> examples line
+        self._all_lines_plain = True  # every examples line built so far is plain (they are: fixed words, numbers)
+        self._plain_names: tuple = (None, False)  # (node names, all plain)
         self._parsed: dict[str, ParsedWeights] = {}  # answer text -> parse
 
     # ------------------------------------------------------------------ state
@@ -181,10 +191,10 @@ class EdgeAgents:
         self.memory.open(self._everyone, kin, sem.neighbour_zone, sem.link_state, sem.target_state)
         if idx.size == 0:
             return EdgeTick(idx, [], sem, trig)
-        prompts = (self._prompts_fast if self.fast_prompts else self._prompts_reference)(
-            idx, sem, slots, found, snap["node_names"]
-        )
-        return EdgeTick(idx, prompts, sem, trig)
+        if self.fast_prompts:
+            prompts, bodies = self._prompts_fast(idx, sem, slots, found, snap["node_names"])
+            return EdgeTick(idx, prompts, sem, trig, bodies)
+        return EdgeTick(idx, self._prompts_reference(idx, sem, slots, found, snap["node_names"]), sem, trig)
 
     def _prompts_reference(self, idx, sem: SemanticState, slots, found, names) -> list[str]:
         """Prompts of UAVs ``idx`` (R,), one at a time through :mod:`.prompts` (the reference
@@ -245,29 +255,42 @@ class EdgeAgents:
                 if len(cache) >= CACHE_SIZE:
                     cache.clear()
             line = self._lines[key] = edge_examples_section(sentences)
+            if not is_plain(line):
+                self._all_lines_plain = False
         return line
 
-    def _prompts_fast(self, idx, sem: SemanticState, slots, found, names) -> list[str]:
-        """The same prompts as :meth:`_prompts_reference`: example lines cached by their codes
-        (few distinct ones), the state line from one f-string per UAV."""
+    def _prompts_fast(self, idx, sem: SemanticState, slots, found, names) -> tuple[list[str], Optional[list[str]]]:
+        """The same prompts as :meth:`_prompts_reference` and their bodies (after the role line;
+        None unless all are plain): example lines cached by their codes (few distinct ones),
+        the state line from one f-string per UAV."""
         codes = self._example_codes(idx, slots, found)
         if codes is None:
-            return self._prompts_reference(idx, sem, slots, found, names)
+            return self._prompts_reference(idx, sem, slots, found, names), None
         tgt, nid = sem.target_state[idx].tolist(), sem.neighbour_id[idx].tolist()
         nzone, ndist = sem.neighbour_zone[idx].tolist(), sem.neighbour_dist_m[idx].tolist()
         serv, link = sem.serving[idx].tolist(), sem.link_state[idx].tolist()
         head, tail, zones, line = _STATE_HEAD, _LINK_TAIL, NEIGHBOUR_ZONES, self._examples_line
         raw, width = np.ascontiguousarray(codes, dtype=np.int64).tobytes(), 8 * codes.shape[1]
-        prompts = []
+        bodies = []
         for r in range(idx.size):
             near = (
                 _NO_NEIGHBOUR if nid[r] < 0 else f"Neighbor UAV-{nid[r]} is in the {zones[nzone[r]]} zone ({ndist[r]:.1f}m)."
             )
-            prompts.append(
-                f"{EDGE_ROLE}\n{head[tgt[r]]}{near} Network link to {names[serv[r]]}{tail[link[r]]}\n"
+            bodies.append(
+                f"{head[tgt[r]]}{near} Network link to {names[serv[r]]}{tail[link[r]]}\n"
                 f"{line(raw[r * width:(r + 1) * width])}\n{EDGE_TASK}"
             )
-        return prompts
+        role = _ROLE_LINE
+        prompts = [role + s for s in bodies]
+        plain = _PLAIN_PARTS and self._all_lines_plain and self._names_plain(names)
+        return prompts, bodies if plain else None
+
+    def _names_plain(self, names) -> bool:
+        """Every node name is plain (:func:`is_plain`; cached for the last list of names)."""
+        key = tuple(names)
+        if key != self._plain_names[0]:
+            self._plain_names = (key, all(is_plain(str(n)) and "\n" not in str(n) for n in key))
+        return self._plain_names[1]
 
     def parse(self, answer) -> ParsedWeights:
         """:func:`parse_weights`, cached by answer text (answers repeat: few distinct weight

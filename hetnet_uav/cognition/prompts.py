@@ -11,6 +11,7 @@ for one directive per zone, one line each: ``Z<k>: <Offload|Recall|Idle>``.
 
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 from typing import Sequence
 
@@ -30,6 +31,16 @@ EDGE_TASK = (
 NO_EXAMPLES = "[Historical Examples]: None yet."
 # what each weight buys, in the words of the paper's example rationale
 OBJECTIVE_PHRASES = ("forward transit", "network reliability", "collision avoidance")
+
+_PLAIN = re.compile(r"[\x20-\x21\x23-\x5b\x5d-\x7e\n]*\Z")  # printable ASCII but '"' and '\\', and newlines
+
+
+def is_plain(text: str) -> bool:
+    """``text`` is printable ASCII other than ``"`` and ``\\``, and newlines: its JSON string is
+    itself with each newline written ``\\n`` (how the transcript writes the prompt bodies that
+    :class:`..edge_agent.EdgeTick` vouches for, without escaping)."""
+    return _PLAIN.match(text) is not None
+
 
 DIRECTIVES = ("Idle", "Offload", "Recall")  # codes of env.apply_haps_directive: 0, 1, 2
 

@@ -103,6 +103,15 @@ class PromptEncoder:
         h.update(rest.encode("utf-8"))
         return self._json_prefix + encode_basestring(rest)[1:].encode("utf-8"), h.hexdigest()
 
+    def plain_body(self, body: str) -> tuple[bytes, str]:
+        """What ``self(prefix + body)`` returns, for a ``body`` the caller knows is plain
+        (:func:`.prompts.is_plain`: printable ASCII but ``"`` and ``\\``, and newlines), whose
+        JSON is itself with ``\\n`` for each newline: no escaping pass."""
+        raw = body.encode("ascii")
+        h = self._sha.copy()
+        h.update(raw)
+        return self._json_prefix + raw.replace(b"\n", b"\\n") + b'"', h.hexdigest()
+
 
 def _clean(x):
     if isinstance(x, float) and not math.isfinite(x):

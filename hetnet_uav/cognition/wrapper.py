@@ -348,7 +348,8 @@ class CognitiveSwarmEnv:
                 if n_send:
                     t_s = step * self.dt_s
                     send_idx = tick.idx[:n_send]
-                    reqs = RequestBatch("edge", send_idx.tolist(), tick.prompts[:n_send], t_s)
+                    bodies = None if tick.bodies is None else tick.bodies[:n_send]
+                    reqs = RequestBatch("edge", send_idx.tolist(), tick.prompts[:n_send], t_s, bodies=bodies)
                     if self.batch_calls and self.edge_sched.batchable:
                         self.edge_sched.submit_batch(reqs, step)
                     else:
@@ -564,6 +565,9 @@ class CognitiveSwarmEnv:
                          f'"model": {enc(getattr(backend, "model", None))[:-1]}, "attempts": ')
         sim_latency = json_float(round(float((step - b.request_step) * self.dt_s), 9))
         callers, prompts, encode_prompt = b.requests.callers, b.requests.prompts, self._edge_prompt_json
+        bodies = b.requests.bodies
+        if bodies is not None:  # the prompts are the role line and these plain bodies: no escaping pass
+            prompts, encode_prompt = bodies, encode_prompt.plain_body
         caller_json = self._caller_json
         tails: dict = {}  # (id(completion), discarded) -> its bytes after the hash (b holds the completions)
 

@@ -22,14 +22,20 @@ class RequestBatch(Sequence):
     a sequence of :class:`Request` whose items are built on access, so that a batch of R
     calls holds no R request objects (they would outlive the young GC generations)."""
 
-    __slots__ = ("tier", "callers", "prompts", "sim_time_s", "num_zones")
+    __slots__ = ("tier", "callers", "prompts", "sim_time_s", "num_zones", "bodies")
 
     def __init__(self, tier: str, callers: Sequence[int], prompts: Sequence[str], sim_time_s: float,
-                 num_zones: int = 0):
+                 num_zones: int = 0, bodies: Optional[Sequence[str]] = None):
+        """``bodies``: optional, each prompt after its role line when the builder vouches that
+        all are plain text (:attr:`..edge_agent.EdgeTick.bodies`; the transcript writes them
+        without escaping). Backends read only ``prompts``."""
         if len(callers) != len(prompts):
             raise ValueError(f"{len(callers)} callers but {len(prompts)} prompts")
+        if bodies is not None and len(bodies) != len(prompts):
+            raise ValueError(f"{len(bodies)} bodies but {len(prompts)} prompts")
         self.tier, self.callers, self.prompts = tier, list(callers), list(prompts)
         self.sim_time_s, self.num_zones = float(sim_time_s), int(num_zones)
+        self.bodies = None if bodies is None else list(bodies)
 
     def __len__(self) -> int:
         return len(self.prompts)

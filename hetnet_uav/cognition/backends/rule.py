@@ -110,6 +110,7 @@ def _line_starting(text: str, head: str):
 _STATE_HEAD = "[Current State]"
 _EXAMPLES_HEAD = "[Historical Example"
 _EDGE_HEAD = EDGE_ROLE + "\n" + _STATE_HEAD  # how the edge prompts of .prompts start
+_EDGE_FAST_POS = len(EDGE_ROLE) + 1  # where their state line starts
 
 
 def _edge_lines(prompt: str) -> tuple:
@@ -128,6 +129,16 @@ def _edge_lines(prompt: str) -> tuple:
         return state, _line_starting(prompt, _EXAMPLES_HEAD)
     stop = prompt.find("\n", end + 1)
     return state, prompt[end + 1:] if stop < 0 else prompt[end + 1:stop]
+
+
+# The state and examples lines of a prompt with the layout of :func:`..prompts.build_edge_prompt`
+# in one anchored match after the role line: the groups are those of ``_STATE.search(state)``
+# (the pattern, matched at the line's start, fixes them) and the examples line.
+_EDGE_FAST = re.compile(
+    r"\[Current State\]: Distance to target is (Far|Approaching|Near)\. (?:Neighbor UAV-\d+ is in the "
+    r"(Safe|Warning|Critical) zone \([^)\n]*\)|No neighbor UAV is within [^.\n]*)\. "
+    r"Network link to \S+ is (Stable|Degraded|Hand-over)\.\n(\[Historical Example[^\n]*)(?:\n|\Z)"
+)
 
 
 def table_weights(neighbour: str, link: str, target: str) -> np.ndarray:
@@ -157,11 +168,16 @@ class RuleEdgeBackend(LLMBackend):
         self._completions: dict[str, Completion] = {}  # answer text -> one shared (frozen) Completion
 
     def answer(self, prompt: str) -> str:
-        state, examples = _edge_lines(prompt)
-        m = _STATE.search(prompt if state is None else state)
-        if m is None:
-            return "I cannot read the current state."
-        target, neighbour, link = m.group(1), m.group(2) or "Safe", m.group(3)
+        m = _EDGE_FAST.match(prompt, _EDGE_FAST_POS) if prompt.startswith(_EDGE_HEAD) else None
+        if m is not None:  # the built layout: one match (the same result as the general path below)
+            target, neighbour, link, examples = m.groups()
+            neighbour = neighbour or "Safe"
+        else:
+            state, examples = _edge_lines(prompt)
+            m = _STATE.search(prompt if state is None else state)
+            if m is None:
+                return "I cannot read the current state."
+            target, neighbour, link = m.group(1), m.group(2) or "Safe", m.group(3)
         examples = (examples or "") if self.blend > 0.0 else ""
         key = (neighbour, link, target, examples)
         text = self._cache.get(key)
