@@ -271,15 +271,12 @@ class EdgeAgents:
         serv, link = sem.serving[idx].tolist(), sem.link_state[idx].tolist()
         head, tail, zones, line = _STATE_HEAD, _LINK_TAIL, NEIGHBOUR_ZONES, self._examples_line
         raw, width = np.ascontiguousarray(codes, dtype=np.int64).tobytes(), 8 * codes.shape[1]
-        bodies = []
-        for r in range(idx.size):
-            near = (
-                _NO_NEIGHBOUR if nid[r] < 0 else f"Neighbor UAV-{nid[r]} is in the {zones[nzone[r]]} zone ({ndist[r]:.1f}m)."
-            )
-            bodies.append(
-                f"{head[tgt[r]]}{near} Network link to {names[serv[r]]}{tail[link[r]]}\n"
-                f"{line(raw[r * width:(r + 1) * width])}\n{EDGE_TASK}"
-            )
+        examples = [line(raw[a:a + width]) for a in range(0, len(raw), width)]
+        bodies = [
+            f"{head[t]}{_NO_NEIGHBOUR if n < 0 else f'Neighbor UAV-{n} is in the {zones[z]} zone ({d:.1f}m).'}"
+            f" Network link to {names[s]}{tail[k]}\n{e}\n{EDGE_TASK}"
+            for t, n, z, d, s, k, e in zip(tgt, nid, nzone, ndist, serv, link, examples)
+        ]
         role = _ROLE_LINE
         prompts = [role + s for s in bodies]
         plain = _PLAIN_PARTS and self._all_lines_plain and self._names_plain(names)

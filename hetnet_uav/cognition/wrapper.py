@@ -474,23 +474,20 @@ class CognitiveSwarmEnv:
         pos, disc = br.pos.tolist(), br.discarded.tolist()
         lines = [] if self.transcript.has_file else None
         dicts = [] if self.transcript.keep else None
-        line_of = None  # built at the first applied call (not for a step that only discards)
-        ok_idx, ok_code, fails, applied = [], [], [], []
-        ok_w: list = []  # the distinct applied weights; ok_code[j] is the row of ok_idx[j]
+        line_of = self._batch_line_maker(b, step) if lines is not None and pos else None
+        rows: list = []  # per call: row of its weights in ok_w, -1 failed, -2 discarded
+        ok_w: list = []  # the distinct applied weights
         by_completion: dict = {}  # id(completion) -> (answer info, parse, row in ok_w or -1, failure)
-        callers, comps, answer_info = b.requests.callers, b.completions, self._answer_json.get
+        comps, answer_info = b.completions, self._answer_json.get
         for i, discarded in zip(pos, disc):
+            c = comps[i]
             if discarded:
-                self.totals["discarded"] += 1
-                if lines is not None:
-                    if line_of is None:
-                        line_of = self._batch_line_maker(b, step)
-                    line_of(i, comps[i], None, lines, True)
+                rows.append(-2)
+                if line_of is not None:
+                    line_of(i, c, None, lines, True)
                 if dicts is not None:
                     dicts.append(self._record_dict(self._batch_resolution(b, i, "discarded", step), None, None))
                 continue
-            c, u = comps[i], callers[i]
-            applied.append(u)
             known = by_completion.get(id(c))  # equal answers often share one completion (b holds them)
             if known is None:
                 text = c.text
@@ -505,29 +502,31 @@ class CognitiveSwarmEnv:
                     else:
                         known = (info, p, -1, p.status)
                 by_completion[id(c)] = known
-            info, p, row, failure = known
-            if row >= 0:
-                ok_idx.append(u)
-                ok_code.append(row)
-            else:
-                fails.append((i, u, failure))
-            if lines is not None:
-                if line_of is None:
-                    line_of = self._batch_line_maker(b, step)
+            info, p, row, _ = known
+            rows.append(row)
+            if line_of is not None:
                 line_of(i, c, info, lines)
             if dicts is not None:
                 parsed = None if p is None or p.weights is None else [float(x) for x in p.weights]
                 outcome = "error" if p is None else p.status
                 dicts.append(self._record_dict(self._batch_resolution(b, i, "apply", step), outcome, parsed))
-        self._count_batch_failures(b, step, fails, len(applied) - len(fails))
-        if applied:
+        row_of = np.asarray(rows, dtype=np.int64).reshape(len(pos))
+        self.totals["discarded"] += int(np.count_nonzero(row_of == -2))
+        applied_pos = br.pos[row_of != -2]
+        failed = np.flatnonzero(row_of == -1).tolist()
+        fails = [(pos[j], b.requests.callers[pos[j]], by_completion[id(comps[pos[j]])][3]) for j in failed]
+        self._count_batch_failures(b, step, fails, int(applied_pos.size) - len(fails))
+        if applied_pos.size:
+            applied = b.callers[applied_pos]
             np.add.at(self.flight_latency_sum_s, applied, (step - b.request_step) * self.dt_s)
             np.add.at(self.flight_latency_n, applied, 1)
         self.transcript.write_lines(lines, dicts, count=len(pos))
-        if ok_idx:
-            self.env.set_weights(np.asarray(ok_w)[ok_code], np.asarray(ok_idx, dtype=np.int64))
-            self._applied_idx.extend(ok_idx)
-            self.totals["edge_applied"] += len(ok_idx)
+        ok = row_of >= 0
+        if ok_w:
+            ok_idx = b.callers[br.pos[ok]]
+            self.env.set_weights(np.asarray(ok_w)[row_of[ok]], ok_idx)
+            self._applied_idx.extend(ok_idx.tolist())
+            self.totals["edge_applied"] += int(ok_idx.size)
 
     @staticmethod
     def _batch_resolution(b, i: int, status: str, step: int) -> Resolution:
@@ -549,7 +548,7 @@ class CognitiveSwarmEnv:
     def _batch_line_maker(self, b, step: int):
         """``line(i, completion, answer_info, out, discarded=False)``: appends to ``out`` the
         transcript line of call ``i`` of batch ``b`` decided at ``step`` (the UTF-8 of
-        ``json_line(self._record_dict(...))``, applied or discarded) in three chunks, joined by
+        ``json_line(self._record_dict(...))``, applied or discarded) in seven chunks, joined by
         the one write. What only the caller or only the answer decides is encoded once: per
         UAV for the run, per completion (equal answers share one) for the batch."""
         backend = self.edge_backend
@@ -570,6 +569,7 @@ class CognitiveSwarmEnv:
             prompts, encode_prompt = bodies, encode_prompt.plain_body
         caller_json = self._caller_json
         tails: dict = {}  # (id(completion), discarded) -> its bytes after the hash (b holds the completions)
+        sha_key = b', "prompt_sha256": "'
 
         def answer_tail(c, info, discarded: bool) -> bytes:
             if discarded:
@@ -594,9 +594,9 @@ class CognitiveSwarmEnv:
             prompt_json, sha = encode_prompt(prompts[i])
             who = caller_json[u] if 0 <= u < len(caller_json) else (
                 f'{u}, "caller_name": "HAPS"' if u < 0 else f'{u}, "caller_name": "UAV-{u}"').encode("utf-8")
-            out.append(head + who + (mid_discarded if discarded else mid_applied))
-            out.append(prompt_json)
-            out.append(b', "prompt_sha256": "' + sha.encode("ascii") + tail)
+            # chunks, not concatenations: the one write joins them (each concatenation copies the line so far)
+            out += (head, who, mid_discarded if discarded else mid_applied, prompt_json, sha_key,
+                    sha.encode("ascii"), tail)
 
         return line
 
