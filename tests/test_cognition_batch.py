@@ -146,6 +146,18 @@ def test_a_raising_batch_is_asked_call_by_call():
     np.testing.assert_allclose(log[-1, 2], np.full(3, 1 / 3))
 
 
+@pytest.mark.parametrize("callers", [[0, 3, 4, 8, 11], [8, 3, 11, 0, 4]])  # ascending (binary search), not
+def test_discard_marks_exactly_the_open_calls_of_ended_flights(callers):
+    sched = CallScheduler(ScriptedBackend(lambda r: "[1, 0, 0]"), 0.6, 0.05)
+    b = sched.submit_batch(RequestBatch("edge", callers, list("abcde"), 1.0), step=20)
+    assert b.callers_sorted is (callers == sorted(callers))
+    b.open[callers.index(4)] = False  # decided already: never marked
+    sched.discard([4, 11, 12, -1, 0, 5])  # absent callers, one past the largest, below the smallest
+    assert [c for c, s in zip(callers, b.stale) if s] == [c for c in callers if c in (11, 0)]
+    (r,) = sched.resolve_batches(21)
+    assert sorted(b.callers[r.pos].tolist()) == [0, 11] and r.discarded.all() and not sched._batch_flagged
+
+
 def test_scheduler_batch_bookkeeping():
     sched = CallScheduler(ScriptedBackend(lambda r: "[1, 0, 0]"), 0.6, 0.05)
     assert sched.batchable

@@ -260,6 +260,7 @@ class TicketBatch:
     due: np.ndarray  # (R,) int64, the step each answer takes effect
     open: np.ndarray  # (R,) bool, fate not decided yet
     stale: np.ndarray  # (R,) bool, the caller's flight ended (discard)
+    callers_sorted: bool = False  # callers strictly ascending (discard by binary search)
 
     def ticket(self, i: int) -> Ticket:
         """Call ``i`` as a :class:`Ticket` (the per-call paths: discarded, drained)."""
@@ -375,9 +376,10 @@ class CallScheduler:
         for i, c in enumerate(comps):
             if c.recorded_delay_steps is not None:  # replay: as recorded
                 due[i] = step + int(c.recorded_delay_steps)
+        callers = np.asarray(requests.callers, dtype=np.int64).reshape(n)
         b = TicketBatch(
-            requests, np.asarray(requests.callers, dtype=np.int64).reshape(n), step, t0, wall,
-            comps, due, np.ones(n, dtype=bool), np.zeros(n, dtype=bool),
+            requests, callers, step, t0, wall, comps, due, np.ones(n, dtype=bool), np.zeros(n, dtype=bool),
+            bool((callers[1:] > callers[:-1]).all()),
         )
         if n:
             self.batches.append(b)
@@ -420,8 +422,18 @@ class CallScheduler:
             if t.request.caller in callers:
                 t.stale = True
                 self._flagged = True
-        for b in self.batches:  # a few flights end per step: one comparison each beats np.isin
-            hit = np.zeros(b.callers.shape, dtype=bool)
+        ids = None
+        for b in self.batches:
+            if b.callers_sorted:  # the edge ticks' callers ascend (np.flatnonzero): binary search
+                if ids is None:
+                    ids = np.fromiter(callers, dtype=np.int64, count=len(callers))
+                hit = np.minimum(np.searchsorted(b.callers, ids), b.callers.size - 1)
+                hit = hit[(b.callers[hit] == ids) & b.open[hit]]
+                if hit.size:
+                    b.stale[hit] = True
+                    self._batch_flagged = True
+                continue
+            hit = np.zeros(b.callers.shape, dtype=bool)  # a few flights end per step: one comparison each
             for c in callers:
                 hit |= b.callers == c
             hit &= b.open
@@ -457,7 +469,7 @@ class CallScheduler:
             if b.open.any():
                 keep.append(b)
         self.batches = keep
-        self._batch_flagged = any(bool((b.open & b.stale).any()) for b in keep)
+        self._batch_flagged = False  # every open stale call was ready: none is left
         self._batch_next_due = min((int(b.due[b.open].min()) for b in keep), default=math.inf)
         return out
 
