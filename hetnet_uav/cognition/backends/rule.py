@@ -131,14 +131,14 @@ def _edge_lines(prompt: str) -> tuple:
     return state, prompt[end + 1:] if stop < 0 else prompt[end + 1:stop]
 
 
-# The state and examples lines of a prompt with the layout of :func:`..prompts.build_edge_prompt`
-# in one anchored match after the role line: the groups are those of ``_STATE.search(state)``
-# (the pattern, matched at the line's start, fixes them) and the examples line.
+# The state line of a prompt with the layout of :func:`..prompts.build_edge_prompt`, followed by
+# its examples line, in one anchored match after the role line: the groups are those of
+# ``_STATE.search(state)`` (the pattern, matched at the line's start, fixes them).
 _EDGE_FAST = re.compile(
     r"\[Current State\]: Distance to target is (Far|Approaching|Near)\. (?:Neighbor UAV-\d+ is in the "
     r"(Safe|Warning|Critical) zone \([^)\n]*\)|No neighbor UAV is within [^.\n]*)\. "
-    r"Network link to \S+ is (Stable|Degraded|Hand-over)\.\n(\[Historical Example[^\n]*)(?:\n|\Z)"
-)
+    r"Network link to \S+ is (Stable|Degraded|Hand-over)\.\n(?=\[Historical Example)"
+)  # the examples line follows; its end is found by str.find (faster than a regex scan of it)
 
 
 def table_weights(neighbour: str, link: str, target: str) -> np.ndarray:
@@ -170,8 +170,11 @@ class RuleEdgeBackend(LLMBackend):
     def answer(self, prompt: str) -> str:
         m = _EDGE_FAST.match(prompt, _EDGE_FAST_POS) if prompt.startswith(_EDGE_HEAD) else None
         if m is not None:  # the built layout: one match (the same result as the general path below)
-            target, neighbour, link, examples = m.groups()
+            target, neighbour, link = m.groups()
             neighbour = neighbour or "Safe"
+            start = m.end()
+            end = prompt.find("\n", start)
+            examples = prompt[start:] if end < 0 else prompt[start:end]
         else:
             state, examples = _edge_lines(prompt)
             m = _STATE.search(prompt if state is None else state)
