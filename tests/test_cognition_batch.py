@@ -9,7 +9,7 @@ import pytest
 
 from hetnet_uav.cognition import edge_agent
 from hetnet_uav.cognition.backends import rule
-from hetnet_uav.cognition.backends.base import Completion, LLMBackend, Request, RequestBatch
+from hetnet_uav.cognition.backends.base import Completion, LLMBackend, PrefixedTexts, Request, RequestBatch
 from hetnet_uav.cognition.backends.rule import RuleEdgeBackend
 from hetnet_uav.cognition.edge_agent import EdgeAgents
 from hetnet_uav.cognition.prompts import EDGE_ROLE, is_plain
@@ -251,6 +251,13 @@ def test_rule_fast_match_answers_as_the_general_path(prompt, blend):
     """The one-match path for the built layout gives the line search's answer, or steps aside."""
     backend = RuleEdgeBackend(example_blend=blend)
     assert backend.answer(prompt) == _general_answer(backend, prompt)
+    # a tick's batch: the role line and the bodies (the same texts); every body is read as its prompt
+    body = prompt[len(EDGE_ROLE) + 1:]
+    assert backend.answer_body(body) == backend.answer(prompt)
+    texts = PrefixedTexts(EDGE_ROLE + "\n", [body, "junk", ""])
+    assert list(texts) == [prompt, EDGE_ROLE + "\njunk", EDGE_ROLE + "\n"] and texts[1:] == list(texts)[1:]
+    batch = RuleEdgeBackend(example_blend=blend).complete_batch(RequestBatch("edge", [0, 1, 2], texts, 0.0))
+    assert [c.text for c in batch] == [backend.answer(t) for t in texts]
 
 
 def test_parse_cache_is_bounded_and_read_only(monkeypatch):

@@ -19,10 +19,11 @@ is not prompted again.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
+from .backends.base import PrefixedTexts
 from .kernels import semantic_codes_kernel
 from .memory import FewShotMemory
 from .parsing import ParsedWeights, parse_weights
@@ -63,7 +64,7 @@ class EdgeTick:
     """What one reflection tick produced."""
 
     idx: np.ndarray  # (R,) UAVs prompted
-    prompts: list[str]
+    prompts: Sequence[str]  # a list, or PrefixedTexts (the role line and the bodies; built when read)
     semantic: SemanticState
     triggered: np.ndarray  # (M,) bool, before removing busy UAVs
     # prompts[r] == EDGE_ROLE + "\n" + bodies[r], each body plain (:func:`is_plain`), or None
@@ -277,10 +278,8 @@ class EdgeAgents:
             f" Network link to {names[s]}{tail[k]}\n{e}\n{EDGE_TASK}"
             for t, n, z, d, s, k, e in zip(tgt, nid, nzone, ndist, serv, link, examples)
         ]
-        role = _ROLE_LINE
-        prompts = [role + s for s in bodies]
         plain = _PLAIN_PARTS and self._all_lines_plain and self._names_plain(names)
-        return prompts, bodies if plain else None
+        return PrefixedTexts(_ROLE_LINE, bodies), bodies if plain else None
 
     def _names_plain(self, names) -> bool:
         """Every node name is plain (:func:`is_plain`; cached for the last list of names)."""

@@ -17,6 +17,29 @@ class Request:
     num_zones: int = 0  # HAPS: zones the answer must cover
 
 
+class PrefixedTexts(Sequence):
+    """Texts that all start with one ``prefix``: item ``i`` is ``prefix + bodies[i]``, built when
+    read (a tick's edge prompts share their role line; who reads the bodies skips building them)."""
+
+    __slots__ = ("prefix", "bodies")
+
+    def __init__(self, prefix: str, bodies: Sequence[str]):
+        self.prefix, self.bodies = prefix, bodies
+
+    def __len__(self) -> int:
+        return len(self.bodies)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return PrefixedTexts(self.prefix, self.bodies[i])
+        return self.prefix + self.bodies[i]
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Sequence) and not isinstance(other, str) and list(self) == list(other)
+
+    __hash__ = None
+
+
 class RequestBatch(Sequence):
     """The requests of one tick as columns (``callers``, ``prompts``; one ``sim_time_s``):
     a sequence of :class:`Request` whose items are built on access, so that a batch of R
@@ -26,14 +49,16 @@ class RequestBatch(Sequence):
 
     def __init__(self, tier: str, callers: Sequence[int], prompts: Sequence[str], sim_time_s: float,
                  num_zones: int = 0, bodies: Optional[Sequence[str]] = None):
-        """``bodies``: optional, each prompt after its role line when the builder vouches that
+        """``prompts``: a list, or :class:`PrefixedTexts` (kept as is: built when read).
+        ``bodies``: optional, each prompt after its role line when the builder vouches that
         all are plain text (:attr:`..edge_agent.EdgeTick.bodies`; the transcript writes them
-        without escaping). Backends read only ``prompts``."""
+        without escaping)."""
         if len(callers) != len(prompts):
             raise ValueError(f"{len(callers)} callers but {len(prompts)} prompts")
         if bodies is not None and len(bodies) != len(prompts):
             raise ValueError(f"{len(bodies)} bodies but {len(prompts)} prompts")
-        self.tier, self.callers, self.prompts = tier, list(callers), list(prompts)
+        self.tier, self.callers = tier, list(callers)
+        self.prompts = prompts if isinstance(prompts, PrefixedTexts) else list(prompts)
         self.sim_time_s, self.num_zones = float(sim_time_s), int(num_zones)
         self.bodies = None if bodies is None else list(bodies)
 

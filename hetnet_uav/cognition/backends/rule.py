@@ -66,7 +66,7 @@ import re
 import numpy as np
 
 from ..prompts import DIRECTIVES, EDGE_ROLE, format_weights
-from .base import Completion, LLMBackend, Request, RequestBatch
+from .base import Completion, LLMBackend, PrefixedTexts, Request, RequestBatch
 
 _STATE = re.compile(
     r"Distance to target is (Far|Approaching|Near)\. (?:Neighbor UAV-\d+ is in the "
@@ -111,6 +111,7 @@ _STATE_HEAD = "[Current State]"
 _EXAMPLES_HEAD = "[Historical Example"
 _EDGE_HEAD = EDGE_ROLE + "\n" + _STATE_HEAD  # how the edge prompts of .prompts start
 _EDGE_FAST_POS = len(EDGE_ROLE) + 1  # where their state line starts
+_ROLE_LINE = EDGE_ROLE + "\n"
 
 
 def _edge_lines(prompt: str) -> tuple:
@@ -168,7 +169,16 @@ class RuleEdgeBackend(LLMBackend):
         self._completions: dict[str, Completion] = {}  # answer text -> one shared (frozen) Completion
 
     def answer(self, prompt: str) -> str:
-        m = _EDGE_FAST.match(prompt, _EDGE_FAST_POS) if prompt.startswith(_EDGE_HEAD) else None
+        return self._answer(prompt, _EDGE_FAST.match(prompt, _EDGE_FAST_POS) if prompt.startswith(_EDGE_HEAD) else None)
+
+    def answer_body(self, body: str) -> str:
+        """:meth:`answer` of the prompt ``EDGE_ROLE + "\\n" + body`` (a tick's batch carries
+        its prompts so: the role line is fixed, the body is the rest of the same text)."""
+        m = _EDGE_FAST.match(body)
+        return self._answer(body, m) if m is not None else self.answer(_ROLE_LINE + body)
+
+    def _answer(self, prompt: str, m) -> str:
+        """The answer to ``prompt``; ``m``: the fast match of its state line, or None."""
         if m is not None:  # the built layout: one match (the same result as the general path below)
             target, neighbour, link = m.groups()
             neighbour = neighbour or "Safe"
@@ -217,8 +227,11 @@ class RuleEdgeBackend(LLMBackend):
         """:meth:`complete` of every request; equal answers share one (immutable) ``Completion``."""
         out, shared = [], self._completions
         prompts = requests.prompts if isinstance(requests, RequestBatch) else [r.prompt for r in requests]
+        answer = self.answer
+        if isinstance(prompts, PrefixedTexts) and prompts.prefix == _ROLE_LINE:
+            prompts, answer = prompts.bodies, self.answer_body  # the same texts, without the role line
         for prompt in prompts:
-            text = self.answer(prompt)
+            text = answer(prompt)
             c = shared.get(text)
             if c is None:
                 if len(shared) >= self.cache_size:
