@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import gzip
 import hashlib
+from binascii import hexlify
 import json
 import math
 import os
@@ -107,10 +108,21 @@ class PromptEncoder:
         """What ``self(prefix + body)`` returns, for a ``body`` the caller knows is plain
         (:func:`.prompts.is_plain`: printable ASCII but ``"`` and ``\\``, and newlines), whose
         JSON is itself with ``\\n`` for each newline: no escaping pass."""
+        rest, sha = self.plain_body_rest(body)
+        return self._json_prefix + rest, sha.decode("ascii")
+
+    @property
+    def json_prefix(self) -> bytes:
+        """The JSON text of ``prefix`` as UTF-8: the opening quote, no closing one."""
+        return self._json_prefix
+
+    def plain_body_rest(self, body: str) -> tuple[bytes, bytes]:
+        """:meth:`plain_body` in parts: the JSON after :attr:`json_prefix` (closing quote
+        included) and the hex digest as ASCII bytes (a transcript line takes both as chunks)."""
         raw = body.encode("ascii")
         h = self._sha.copy()
         h.update(raw)
-        return self._json_prefix + raw.replace(b"\n", b"\\n") + b'"', h.hexdigest()
+        return raw.replace(b"\n", b"\\n") + b'"', hexlify(h.digest())
 
 
 def _clean(x):

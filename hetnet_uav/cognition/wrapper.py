@@ -565,8 +565,6 @@ class CognitiveSwarmEnv:
         sim_latency = json_float(round(float((step - b.request_step) * self.dt_s), 9))
         callers, prompts, encode_prompt = b.requests.callers, b.requests.prompts, self._edge_prompt_json
         bodies = b.requests.bodies
-        if bodies is not None:  # the prompts are the role line and these plain bodies: no escaping pass
-            prompts, encode_prompt = bodies, encode_prompt.plain_body
         caller_json = self._caller_json
         tails: dict = {}  # (id(completion), discarded) -> its bytes after the hash (b holds the completions)
         sha_key = b', "prompt_sha256": "'
@@ -591,13 +589,20 @@ class CognitiveSwarmEnv:
             tail = tails.get(key)
             if tail is None:
                 tail = tails[key] = answer_tail(c, info, discarded)
-            prompt_json, sha = encode_prompt(prompts[i])
             who = caller_json[u] if 0 <= u < len(caller_json) else (
                 f'{u}, "caller_name": "HAPS"' if u < 0 else f'{u}, "caller_name": "UAV-{u}"').encode("utf-8")
             # chunks, not concatenations: the one write joins them (each concatenation copies the line so far)
-            out += (head, who, mid_discarded if discarded else mid_applied, prompt_json, sha_key,
-                    sha.encode("ascii"), tail)
+            if bodies is not None:  # the role line and a plain body: no escaping pass
+                rest, sha = plain_rest(bodies[i])
+                out += (head, who, mid_discarded_p if discarded else mid_applied_p, rest, sha_key, sha, tail)
+            else:
+                prompt_json, sha = encode_prompt(prompts[i])
+                out += (head, who, mid_discarded if discarded else mid_applied, prompt_json, sha_key,
+                        sha.encode("ascii"), tail)
 
+        if bodies is not None:  # the prompt's JSON opens with the role line's: one chunk with the fields before it
+            plain_rest, json_role = encode_prompt.plain_body_rest, encode_prompt.json_prefix
+            mid_applied_p, mid_discarded_p = mid_applied + json_role, mid_discarded + json_role
         return line
 
     def _warn_failure(self, tier: str, r: Resolution, outcome: str) -> None:
