@@ -59,8 +59,15 @@ def _strip(rec: dict) -> dict:
     return {k: v for k, v in rec.items() if k not in NONDETERMINISTIC}
 
 
-@pytest.mark.parametrize("trigger", ["threshold", "always"])
-def test_batched_run_equals_one_call_at_a_time(tmp_path, trigger):
+@pytest.mark.parametrize("trigger,plain", [("threshold", True), ("always", True), ("threshold", False)])
+def test_batched_run_equals_one_call_at_a_time(tmp_path, monkeypatch, trigger, plain):
+    """``plain=False``: prompt bodies not vouched plain (the records escape the whole prompt)."""
+    if not plain:
+        monkeypatch.setattr(edge_agent, "_PLAIN_PARTS", False)
+    with_bodies = []
+    submit = CallScheduler.submit_batch
+    monkeypatch.setattr(CallScheduler, "submit_batch",
+                        lambda self, reqs, step: with_bodies.append(reqs.bodies is not None) or submit(self, reqs, step))
     over = (f"cognition.trigger={trigger}",)
     single, batch = _real_run(tmp_path, False, overrides=over), _real_run(tmp_path, True, overrides=over)
     assert not single["w"].edge_sched.batches and batch["w"].edge_sched.batchable
@@ -72,6 +79,7 @@ def test_batched_run_equals_one_call_at_a_time(tmp_path, trigger):
     outcomes = {r["outcome"] for r in recs_b}
     assert {"ok", "discarded", "unresolved"} <= outcomes, outcomes  # flights ended with a call outstanding
     assert len({r["request_step"] for r in recs_b if r["tier"] == "edge"}) >= 6
+    assert with_bodies and set(with_bodies) == {plain}
 
 
 def test_batched_lines_are_json_dumps_of_the_records(tmp_path):

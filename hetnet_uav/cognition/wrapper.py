@@ -475,10 +475,15 @@ class CognitiveSwarmEnv:
         lines = [] if self.transcript.has_file else None
         dicts = [] if self.transcript.keep else None
         line_of = self._batch_line_maker(b, step) if lines is not None and pos else None
+        # the common case, records to the file only and plain prompt bodies: applied lines inline
+        plain = line_of.plain if line_of is not None and dicts is None else None
+        if plain is not None:
+            head, who, n_who, mid_p, plain_rest, sha_key, bodies, answer_tail = plain
         rows: list = []  # per call: row of its weights in ok_w, -1 failed, -2 discarded
         ok_w: list = []  # the distinct applied weights
-        by_completion: dict = {}  # id(completion) -> (answer info, parse, row in ok_w or -1, failure)
-        comps, answer_info = b.completions, self._answer_json.get
+        # id(completion) -> (answer info, parse, row in ok_w or -1, failure, its line's tail or None)
+        by_completion: dict = {}
+        comps, answer_info, callers = b.completions, self._answer_json.get, b.requests.callers
         for i, discarded in zip(pos, disc):
             c = comps[i]
             if discarded:
@@ -501,10 +506,15 @@ class CognitiveSwarmEnv:
                         ok_w.append(p.weights)
                     else:
                         known = (info, p, -1, p.status)
+                known += (None if plain is None else answer_tail(c, known[0], False),)
                 by_completion[id(c)] = known
-            info, p, row, _ = known
+            info, p, row, _, tail = known
             rows.append(row)
-            if line_of is not None:
+            if plain is not None:  # what line_of appends, without the call
+                u = callers[i]
+                rest, sha = plain_rest(bodies[i])
+                lines += (head, who[u] if 0 <= u < n_who else line_of.who(u), mid_p, rest, sha_key, sha, tail)
+            elif line_of is not None:
                 line_of(i, c, info, lines)
             if dicts is not None:
                 parsed = None if p is None or p.weights is None else [float(x) for x in p.weights]
@@ -583,14 +593,16 @@ class CognitiveSwarmEnv:
                 f'"sim_latency_s": {"null" if discarded else sim_latency}, {backend_model}{attempts}}}\n'
             ).encode("utf-8")
 
+        def who_other(u: int) -> bytes:
+            return (f'{u}, "caller_name": "HAPS"' if u < 0 else f'{u}, "caller_name": "UAV-{u}"').encode("utf-8")
+
         def line(i: int, c, info, out: list, discarded: bool = False) -> None:
             u = callers[i]
             key = (id(c), discarded)
             tail = tails.get(key)
             if tail is None:
                 tail = tails[key] = answer_tail(c, info, discarded)
-            who = caller_json[u] if 0 <= u < len(caller_json) else (
-                f'{u}, "caller_name": "HAPS"' if u < 0 else f'{u}, "caller_name": "UAV-{u}"').encode("utf-8")
+            who = caller_json[u] if 0 <= u < len(caller_json) else who_other(u)
             # chunks, not concatenations: the one write joins them (each concatenation copies the line so far)
             if bodies is not None:  # the role line and a plain body: no escaping pass
                 rest, sha = plain_rest(bodies[i])
@@ -600,9 +612,12 @@ class CognitiveSwarmEnv:
                 out += (head, who, mid_discarded if discarded else mid_applied, prompt_json, sha_key,
                         sha.encode("ascii"), tail)
 
+        line.who, line.plain = who_other, None
         if bodies is not None:  # the prompt's JSON opens with the role line's: one chunk with the fields before it
             plain_rest, json_role = encode_prompt.plain_body_rest, encode_prompt.json_prefix
             mid_applied_p, mid_discarded_p = mid_applied + json_role, mid_discarded + json_role
+            # what an applied call's line is made of (the caller inlines it): see line()
+            line.plain = (head, caller_json, len(caller_json), mid_applied_p, plain_rest, sha_key, bodies, answer_tail)
         return line
 
     def _warn_failure(self, tier: str, r: Resolution, outcome: str) -> None:
