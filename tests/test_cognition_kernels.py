@@ -119,3 +119,36 @@ def test_compiled_retrieval_equals_numpy_on_a_large_memory():
         assert s_fast.shape == s_ref.shape == (idx.size, min(k, cap))
         assert np.array_equal(f_fast, f_ref) and f_ref.any()
         assert np.array_equal(s_fast[f_fast], s_ref[f_ref])
+
+
+@needs_numba
+@pytest.mark.parametrize("bad", [None, -0.01, 1.006, np.nan])
+def test_compiled_example_codes_equal_numpy(bad):
+    """Codes of the retrieved examples (weights in hundredths, halves rounded to even), and
+    None as on the numpy path when a found example's weight is outside [0, 1]."""
+    m = 50
+    agents = EdgeAgents(cfg_for(num_uavs=m), m)
+    mem = agents.memory
+    rng = np.random.default_rng(7)
+    mem.weights[...] = rng.integers(0, 401, mem.weights.shape) / 400.0  # many halves of a hundredth
+    mem.weights[0, :2] = [[0.0, 0.0, 1.0], [0.005, 0.015, 0.98]]
+    mem.neighbour_zone[...] = rng.integers(0, 3, mem.neighbour_zone.shape)
+    mem.link_state[...] = rng.integers(0, 3, mem.link_state.shape)
+    idx = rng.permutation(m)[:40]
+    slots = rng.integers(0, mem.capacity, (40, 3))
+    found = rng.random((40, 3)) < 0.7
+    found[idx == 0] = True
+    slots[idx == 0, :2] = [0, 1]
+    if bad is not None:
+        r = int(np.flatnonzero(found[:, 1])[3])
+        mem.weights[idx[r], slots[r, 1], 2] = bad
+        mem.weights[idx[r + 1], slots[r + 1], :] = bad  # not found there: ignored
+        found[r + 1] = False
+    compiled = agents._example_codes(idx, slots, found)
+    mem.use_numba = False
+    reference = agents._example_codes(idx, slots, found)
+    if bad is None:
+        assert compiled.dtype == reference.dtype == np.int64 and np.array_equal(compiled, reference)
+        assert (compiled[~found] == -1).all() and (compiled[found] >= 0).all()
+    else:
+        assert compiled is None and reference is None

@@ -24,7 +24,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .backends.base import PrefixedTexts
-from .kernels import semantic_codes_kernel
+from .kernels import example_codes_kernel, semantic_codes_kernel
 from .memory import FewShotMemory
 from .parsing import ParsedWeights, parse_weights
 from .prompts import (
@@ -226,7 +226,14 @@ class EdgeAgents:
         -1 where none was found), or None when a weight is outside [0, 1] (codes would clash).
 
         ``rint(w * 100) / 100`` is exactly ``np.round(w, 2)``, what the prompt prints."""
-        mem, rows = self.memory, idx[:, None]
+        mem = self.memory
+        if example_codes_kernel is not None and mem.use_numba:  # one compiled pass (same codes)
+            codes = np.empty(slots.shape, dtype=np.int64)
+            ok = example_codes_kernel(np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(slots),
+                                      np.ascontiguousarray(found), mem.weights, mem.neighbour_zone, mem.link_state,
+                                      codes)
+            return codes if ok else None
+        rows = idx[:, None]
         w = np.rint(mem.weights[rows, slots] * 100.0)  # (R, K, 3)
         ok = found[:, :, None]
         if not bool(((w >= 0.0) & (w <= 100.0) | ~ok).all()):

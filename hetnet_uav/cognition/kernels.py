@@ -114,3 +114,28 @@ def _memory_knn(idx, q, kin, kin_sq, usable, slots, found):  # pragma: no cover
 
 
 memory_knn_kernel = njit(cache=True)(_memory_knn) if njit is not None else None
+
+
+def _example_codes(idx, slots, found, weights, neighbour_zone, link_state, codes):  # pragma: no cover
+    """``EdgeAgents._example_codes`` in one pass: ``codes[r, j]`` of the example in slot
+    ``slots[r, j]`` of UAV ``idx[r]`` (-1 where none was found), from its neighbour and link
+    codes and its weights in hundredths (``rint(w * 100)``). Returns False (codes unusable)
+    when a found example's weight is outside [0, 1] or not a number."""
+    for r in range(idx.shape[0]):
+        u = idx[r]
+        for j in range(slots.shape[1]):
+            if not found[r, j]:
+                codes[r, j] = -1
+                continue
+            s = slots[r, j]
+            c = (np.int64(neighbour_zone[u, s]) * 3 + np.int64(link_state[u, s])) * 101
+            for d in range(3):
+                w = np.rint(weights[u, s, d] * 100.0)
+                if not (w >= 0.0 and w <= 100.0):
+                    return False
+                c = (c + np.int64(w)) * 101 if d < 2 else c + np.int64(w)
+            codes[r, j] = c
+    return True
+
+
+example_codes_kernel = njit(cache=True)(_example_codes) if njit is not None else None
