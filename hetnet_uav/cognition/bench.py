@@ -10,8 +10,9 @@
   a temporary run directory, as in a run. At M = 1000 in the dense corridor nearly every UAV
   is in a Warning zone, so ``threshold`` prompts ~all of them every tick: ~1000 calls per
   T_LLM, which go out, resolve and are recorded as one batch (:mod:`.scheduler`); the cost
-  is then ~10 µs of Python per call (prompt, rule answer, transcript line) plus the
-  per-tick array work (docs/modeling/cognition.md, "Benchmark").
+  is then ~10–14 µs of Python per call on this host (prompt body, rule answer, transcript
+  line with its SHA-256, bookkeeping) plus the per-tick array work (docs/modeling/cognition.md,
+  "Benchmark").
 - ``sim_speed`` (backend ``openai``): simulated seconds per wall-clock second against a
   local OpenAI-compatible server (started here) that answers after ``server_latency_s``
   (0.6 s), with ``trigger=always`` so all M UAVs prompt every T_LLM = 1 s, modeled latency
