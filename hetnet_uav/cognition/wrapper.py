@@ -560,7 +560,12 @@ class CognitiveSwarmEnv:
         transcript line of call ``i`` of batch ``b`` decided at ``step`` (the UTF-8 of
         ``json_line(self._record_dict(...))``, applied or discarded) in seven chunks, joined by
         the one write. What only the caller or only the answer decides is encoded once: per
-        UAV for the run, per completion (equal answers share one) for the batch."""
+        UAV for the run, per completion (equal answers share one) for the batch.
+
+        ``line.who(u)``: the caller chunk of a slot outside the per-UAV table; ``line.plain``:
+        when the batch carries plain prompt bodies, the parts of an applied call's line
+        ``(head, caller table, its length, fields before the prompt, body encoder, hash key,
+        bodies, answer_tail)`` for :meth:`_apply_edge_batch` to build it inline, else None."""
         backend = self.edge_backend
         enc = json_line  # constants through the encoder itself
         head = (f'{{"session": {json_str(self.session)}, "reset": {int(self._resets)}, '
