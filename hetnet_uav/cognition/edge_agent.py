@@ -28,7 +28,7 @@ from .kernels import example_codes_kernel, semantic_codes_kernel
 from .memory import FewShotMemory
 from .parsing import ParsedWeights, parse_weights
 from .prompts import (
-    EDGE_ROLE,
+    EDGE_ROLE_LINE,
     EDGE_TASK,
     _edge_example,
     build_edge_prompt,
@@ -53,7 +53,6 @@ CACHE_SIZE = 65536  # entries of each string / parse cache below (cleared when f
 _STATE_HEAD = tuple(f"[Current State]: Distance to target is {t}. " for t in TARGET_STATES)
 _LINK_TAIL = tuple(f" is {lk}." for lk in LINK_STATES)
 _NO_NEIGHBOUR = "No neighbor UAV is within sensing range (Safe zone)."
-_ROLE_LINE = EDGE_ROLE + "\n"
 # the fixed words of a fast prompt body (numbers and UAV ids are plain too)
 _PLAIN_PARTS = all(is_plain(s) for s in (*_STATE_HEAD, *_LINK_TAIL, *NEIGHBOUR_ZONES, _NO_NEIGHBOUR, EDGE_TASK,
                                          " Network link to ", "Neighbor UAV-", " is in the ", " zone (", "m)."))
@@ -67,7 +66,7 @@ class EdgeTick:
     prompts: Sequence[str]  # a list, or PrefixedTexts (the role line and the bodies; built when read)
     semantic: SemanticState
     triggered: np.ndarray  # (M,) bool, before removing busy UAVs
-    # prompts[r] == EDGE_ROLE + "\n" + bodies[r], each body plain (:func:`is_plain`), or None
+    # prompts[r] == EDGE_ROLE_LINE + bodies[r], each body plain (:func:`is_plain`), or None
     bodies: Optional[list[str]] = None
 
 
@@ -286,7 +285,7 @@ class EdgeAgents:
             for t, n, z, d, s, k, e in zip(tgt, nid, nzone, ndist, serv, link, examples)
         ]
         plain = _PLAIN_PARTS and self._all_lines_plain and self._names_plain(names)
-        return PrefixedTexts(_ROLE_LINE, bodies), bodies if plain else None
+        return PrefixedTexts(EDGE_ROLE_LINE, bodies), bodies if plain else None
 
     def _names_plain(self, names) -> bool:
         """Every node name is plain (:func:`is_plain`; cached for the last list of names)."""

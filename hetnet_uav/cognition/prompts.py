@@ -28,6 +28,7 @@ EDGE_TASK = (
     "[Task]: Based on the current state, output the updated scalarization weights in the exact "
     "format [w1, w2, w3]. Do not output conversational text or explanations."
 )
+EDGE_ROLE_LINE = EDGE_ROLE + "\n"  # what every edge prompt starts with (its body follows)
 NO_EXAMPLES = "[Historical Examples]: None yet."
 # what each weight buys, in the words of the paper's example rationale
 OBJECTIVE_PHRASES = ("forward transit", "network reliability", "collision avoidance")

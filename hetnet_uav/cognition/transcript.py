@@ -40,12 +40,12 @@ from __future__ import annotations
 
 import gzip
 import hashlib
-from binascii import hexlify
 import json
 import math
 import os
 import re
 import threading
+from binascii import hexlify
 from json.encoder import encode_basestring
 from pathlib import Path
 from typing import Iterator, Optional, Sequence

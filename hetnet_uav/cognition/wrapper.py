@@ -36,7 +36,7 @@ from .backends import make_backend
 from .backends.base import Request, RequestBatch
 from .edge_agent import EdgeAgents
 from .haps_controller import HapsController
-from .prompts import DIRECTIVES, EDGE_ROLE
+from .prompts import DIRECTIVES, EDGE_ROLE_LINE
 from .scheduler import (
     BackgroundLoop,
     BatchResolution,
@@ -77,7 +77,7 @@ class CognitiveSwarmEnv:
         self.env, self.cfg = env, cfg
         self.batch_calls = bool(batch_calls)
         self._answer_json: dict[str, tuple] = {}  # answer text -> (parse, JSON of answer / parsed / outcome / failure)
-        self._edge_prompt_json = PromptEncoder(EDGE_ROLE + "\n")
+        self._edge_prompt_json = PromptEncoder(EDGE_ROLE_LINE)  # the edge bodies follow it
         c = cfg.cognition
         self.edge_on, self.haps_on = bool(cfg.method.edge_llm), bool(cfg.method.haps_llm)
         self.num_uavs = int(env.num_uavs)

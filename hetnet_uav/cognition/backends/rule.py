@@ -65,7 +65,7 @@ import re
 
 import numpy as np
 
-from ..prompts import DIRECTIVES, EDGE_ROLE, format_weights
+from ..prompts import DIRECTIVES, EDGE_ROLE, EDGE_ROLE_LINE, format_weights
 from .base import Completion, LLMBackend, PrefixedTexts, Request, RequestBatch
 
 _STATE = re.compile(
@@ -109,9 +109,8 @@ def _line_starting(text: str, head: str):
 
 _STATE_HEAD = "[Current State]"
 _EXAMPLES_HEAD = "[Historical Example"
-_EDGE_HEAD = EDGE_ROLE + "\n" + _STATE_HEAD  # how the edge prompts of .prompts start
+_EDGE_HEAD = EDGE_ROLE_LINE + _STATE_HEAD  # how the edge prompts of .prompts start
 _EDGE_FAST_POS = len(EDGE_ROLE) + 1  # where their state line starts
-_ROLE_LINE = EDGE_ROLE + "\n"
 
 
 def _edge_lines(prompt: str) -> tuple:
@@ -175,7 +174,7 @@ class RuleEdgeBackend(LLMBackend):
         """:meth:`answer` of the prompt ``EDGE_ROLE + "\\n" + body`` (a tick's batch carries
         its prompts so: the role line is fixed, the body is the rest of the same text)."""
         m = _EDGE_FAST.match(body)
-        return self._answer(body, m) if m is not None else self.answer(_ROLE_LINE + body)
+        return self._answer(body, m) if m is not None else self.answer(EDGE_ROLE_LINE + body)
 
     def _answer(self, prompt: str, m) -> str:
         """The answer to ``prompt``; ``m``: the fast match of its state line, or None."""
@@ -228,7 +227,7 @@ class RuleEdgeBackend(LLMBackend):
         out, shared = [], self._completions
         prompts = requests.prompts if isinstance(requests, RequestBatch) else [r.prompt for r in requests]
         answer = self.answer
-        if isinstance(prompts, PrefixedTexts) and prompts.prefix == _ROLE_LINE:
+        if isinstance(prompts, PrefixedTexts) and prompts.prefix == EDGE_ROLE_LINE:
             prompts, answer = prompts.bodies, self.answer_body  # the same texts, without the role line
         for prompt in prompts:
             text = answer(prompt)
