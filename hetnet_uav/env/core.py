@@ -24,9 +24,10 @@ from .reward import CRASH_CAUSES, RewardModel, check_simplex, scalarize
 from .zones import ZoneMap
 
 try:
+    from hetnet_uav.radio.kernels import rows_equal_except
     from hetnet_uav.sim.kernels import knn_update
 except ImportError:  # pragma: no cover - no numba
-    knn_update = None
+    knn_update = rows_equal_except = None
 
 # respawns of more slots than this in one step: a new grid search is cheaper than the update
 # (measured: at M = 3,000 the update of 32 moved slots costs about half a new search)
@@ -174,17 +175,18 @@ class SwarmEnv:
             few are updated in O(M) each (``knn_update``) instead of a new O(M) grid search.
         """
         pos = np.asarray(self.swarm.pos_m, dtype=np.float64)
-        if self._nb_pos is not None and np.array_equal(pos, self._nb_pos):
-            return self._nb
         if (moved is not None and self._nb_pos is not None and knn_update is not None
                 and 0 < moved.size <= min(_KNN_UPDATE_MAX_MOVED, self.num_uavs // 16)):
-            still = np.ones(self.num_uavs, dtype=bool)
-            still[moved] = False
-            if np.array_equal(pos[still], self._nb_pos[still]):
+            moved = np.ascontiguousarray(moved, dtype=np.int64)
+            skip = np.zeros(self.num_uavs, dtype=bool)
+            skip[moved] = True
+            if rows_equal_except(pos, self._nb_pos, skip):  # no copies of row selections
                 idx, dist = self._nb[0].copy(), self._nb[1].copy()
-                knn_update(pos, np.asarray(moved, dtype=np.int64), idx, dist)
+                knn_update(pos, moved, idx, dist)
                 self._nb, self._nb_pos = (idx, dist, dist <= self.obs_builder.range_m), pos.copy()
                 return self._nb
+        if self._nb_pos is not None and np.array_equal(pos, self._nb_pos):
+            return self._nb
         self._nb = nearest_neighbours_compiled(pos, max(1, self.obs_builder.k), self.obs_builder.range_m)
         self._nb_pos = pos.copy()
         return self._nb

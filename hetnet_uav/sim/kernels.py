@@ -411,8 +411,9 @@ def knn_update(pos, moved, nb_idx, nb_dist):  # pragma: no cover - compiled
     their brute-force cost would exceed ``_KNN_AGAIN_GRID_FACTOR`` M (many respawns a step
     in a crowded corridor: O(M k) would grow as M², since k grows with M). Any other row's
     K nearest are its old K nearest plus the moved UAVs at their new positions (its old list
-    holds the K nearest of the unmoved UAVs), so only those k candidates are offered. Same
-    result as a new search.
+    holds the K nearest of the unmoved UAVs), so only those k candidates are offered, and
+    of them only the ones within the row's K-th distance in x (a binary search over the moved
+    UAVs sorted by x: at M = 3000 a row meets about 0.3 of 17). Same result as a new search.
     """
     m, k = nb_idx.shape
     if k == 0:
@@ -422,7 +423,19 @@ def knn_update(pos, moved, nb_idx, nb_dist):  # pragma: no cover - compiled
         is_moved[moved[q]] = True
     bi = np.empty(k, dtype=np.int64)
     bd = np.empty(k)
-    moved_pos = pos[moved]
+    # the moved UAVs at their new positions, by ascending x (a non-finite one is never nearer
+    # than a listed neighbour: its distance is NaN or inf)
+    n_fin = 0
+    fin = np.empty(moved.shape[0], dtype=np.int64)
+    for q in range(moved.shape[0]):
+        j = moved[q]
+        if math.isfinite(pos[j, 0]) and math.isfinite(pos[j, 1]) and math.isfinite(pos[j, 2]):
+            fin[n_fin] = j
+            n_fin += 1
+    fin = fin[:n_fin]
+    by_x = fin[np.argsort(pos[fin, 0], kind="mergesort")]
+    moved_pos = pos[by_x]
+    moved_x = moved_pos[:, 0].copy()
     again_rows = np.empty(m, dtype=np.int64)
     n_again = 0
     for i in range(m):
@@ -435,11 +448,20 @@ def knn_update(pos, moved, nb_idx, nb_dist):  # pragma: no cover - compiled
             again_rows[n_again] = i
             n_again += 1
             continue
+        px = pos[i, 0]
+        if n_fin == 0 or not math.isfinite(px):
+            continue  # nothing can enter (a non-finite row has no neighbours)
         for q in range(k):
             bi[q] = nb_idx[i, q]
             bd[q] = nb_dist[i, q]
-        # offer only the moved UAVs, at their new positions
-        _knn_scan(moved_pos, moved, 0, moved.shape[0], i, pos[i, 0], pos[i, 1], pos[i, 2], k, bi, bd)
+        # offer only the moved UAVs within the K-th distance in x: the distance is at least
+        # |dx| (the window's margin covers the rounding of the squares)
+        w = bd[k - 1] * (1.0 + 1e-9) + 1e-300
+        s0 = np.searchsorted(moved_x, px - w) if w < np.inf else 0
+        s1 = np.searchsorted(moved_x, px + w, side="right") if w < np.inf else n_fin
+        if s0 >= s1:
+            continue
+        _knn_scan(moved_pos, by_x, s0, s1, i, px, pos[i, 1], pos[i, 2], k, bi, bd)
         for q in range(k):
             nb_idx[i, q] = bi[q]
             nb_dist[i, q] = bd[q]
