@@ -263,10 +263,16 @@ def test_spaced_candidates_equal_the_dense_rule_on_a_lattice():
     pts = flying[rng.choice(len(flying), 40)] + rng.choice([0.0, 2.5, 5.0], (40, 3))
     pts = np.concatenate([pts, rng.uniform([100, 480, 100], [160, 500, 120], (200, 3))])
     placed = pts[:3] + [0.0, 0.0, 5.0]
-    ok = np.empty(len(pts), dtype=bool)
+    ok = np.ones(len(pts), dtype=bool)
     sk.spaced_candidates(pts, placed, *sk.spacing_grid(flying, D_SAFE), D_SAFE, ok)
-    np.testing.assert_array_equal(ok, sp._spaced_dense(pts, np.concatenate([flying, placed])))
+    dense = sp._spaced_dense(pts, np.concatenate([flying, placed]))
+    np.testing.assert_array_equal(ok, dense)
     assert 0 < ok.sum() < len(pts)
+    # candidates rejected on entry stay rejected, and still count as earlier candidates
+    pre = rng.random(len(pts)) < 0.5
+    ok = pre.copy()
+    sk.spaced_candidates(pts, placed, *sk.spacing_grid(flying, D_SAFE), D_SAFE, ok)
+    np.testing.assert_array_equal(ok, pre & dense)
 
 
 def test_spaced_candidates_with_many_survivors_use_the_cell_list_and_agree():
@@ -277,7 +283,7 @@ def test_spaced_candidates_with_many_survivors_use_the_cell_list_and_agree():
     flying = rng.uniform([0, 480, 100], [960, 520, 140], (300, 3))
     pts = rng.uniform([0, 480, 100], [960, 520, 140], (3000, 3))
     placed = pts[:5] + [0.0, 0.0, 3.0]
-    ok = np.empty(len(pts), dtype=bool)
+    ok = np.ones(len(pts), dtype=bool)
     sk.spaced_candidates(pts, placed, *sk.spacing_grid(flying, D_SAFE), D_SAFE, ok)
     np.testing.assert_array_equal(ok, sp._spaced_dense(pts, np.concatenate([flying, placed])))
     assert ok.sum() > sk._SPACED_PAIRWISE_MAX and not ok.all()

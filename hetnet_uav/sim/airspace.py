@@ -186,13 +186,16 @@ class Airspace:
 
         return spacing_grid(np.ascontiguousarray(avoid, dtype=np.float64), self.d_safe_m)
 
-    def _spaced_split(self, pts: np.ndarray, avoid: np.ndarray, grid, placed: np.ndarray) -> np.ndarray:
-        """``_spaced(pts, avoid ∪ placed)`` with ``avoid``'s cell list ``grid`` prebuilt (or None)."""
+    def _spaced_split(self, pts: np.ndarray, avoid: np.ndarray, grid, placed: np.ndarray,
+                      ok: np.ndarray | None = None) -> np.ndarray:
+        """``ok & _spaced(pts, avoid ∪ placed)`` with ``avoid``'s cell list ``grid`` prebuilt (or
+        None); the cell-list path checks only the candidates ``ok (n,) bool`` still admits."""
         if grid is None:
-            return self._spaced(pts, np.concatenate([avoid, placed]))
+            spaced = self._spaced(pts, np.concatenate([avoid, placed]))
+            return spaced if ok is None else ok & spaced
         from .kernels import spaced_candidates
 
-        ok = np.empty(pts.shape[0], dtype=bool)
+        ok = np.ones(pts.shape[0], dtype=bool) if ok is None else ok.copy()
         spaced_candidates(np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(placed, dtype=np.float64),
                           *grid, self.d_safe_m, ok)
         return ok
@@ -225,8 +228,8 @@ class Airspace:
                 break
             n = _round_size(need, asked, accepted)
             s, t = self._candidates(rng, n)
-            ok = (self._spaced_split(s, avoid_p, grid_p, spawns)
-                  & self._spaced_split(t, avoid_t, grid_t, targets))
+            # a target is checked only where its spawn passed (same answer, half the work)
+            ok = self._spaced_split(t, avoid_t, grid_t, targets, self._spaced_split(s, avoid_p, grid_p, spawns))
             asked, accepted = asked + n, accepted + int(ok.sum())
             # survivors are spaced from every earlier candidate, hence from each other; a
             # candidate rejected only because of an earlier rejected one is retried next round

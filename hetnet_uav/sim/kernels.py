@@ -597,16 +597,15 @@ _SPACED_PAIRWISE_MAX = 64  # survivors checked pairwise against the earlier cand
 
 @njit(cache=True)
 def spaced_candidates(pts, placed, lo, h, dims, start, order, sp, d_safe, ok):  # pragma: no cover - compiled
-    """``ok[i]``: candidate i keeps ``d_safe`` from the cell list of the flying UAVs
+    """``ok[i] &=``: candidate i keeps ``d_safe`` from the cell list of the flying UAVs
     (:func:`spacing_grid`), from every ``placed (p, 3)`` point and from every earlier
-    candidate ``j < i`` (rejected ones too): ``Airspace._spaced_split``'s rule. The cell list
+    candidate ``j < i`` (rejected ones too): ``Airspace._spaced_split``'s rule. A candidate
+    already rejected on entry (``ok[i]`` False: its spawn failed) is not checked. The cell list
     goes first; its few survivors (a crowded corridor rejects most) are then checked
     pairwise, so no cell list of the candidates is built; beyond ``_SPACED_PAIRWISE_MAX``
     survivors (a sparse airspace) the earlier candidates are searched over a cell list. Distances in the summation orders of
     ``Airspace._spaced_dense`` (``np.linalg.norm`` for other sets, ``einsum`` among the candidates)."""
     n = pts.shape[0]
-    for i in range(n):
-        ok[i] = True
     spaced_from(pts, lo, h, dims, start, order, sp, d_safe, False, ok)
     survivors = 0
     for i in range(n):
