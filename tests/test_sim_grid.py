@@ -74,6 +74,36 @@ def test_knn_grid_equals_brute_force(kind, m, k):
         np.testing.assert_array_equal(gd, nd)
 
 
+def _warm_knn(pos, k, prev_pos, prev_idx, prev_dist):
+    idx, dist = np.empty((pos.shape[0], k), dtype=np.int64), np.empty((pos.shape[0], k))
+    sk.knn_grid_warm(pos, k, idx, dist, prev_pos, prev_idx, prev_dist)
+    return idx, dist
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("m,k", [(2, 4), (64, 1), (300, 4), (1000, 4), (400, 7)])
+def test_knn_grid_warm_equals_brute_force_whatever_the_previous_lists(kind, m, k):
+    """Warm-started from the last step's lists (the env's case), from lists of another
+    swarm, from lists that are all wrong (bounds far too small: the fallback), and from
+    non-finite previous positions: always the brute-force answer."""
+    rng = np.random.default_rng(m + 7 * k)
+    prev_pos = _swarm(kind, m, rng)
+    prev_idx, prev_dist = _grid_knn(prev_pos, k)
+    pos = prev_pos + rng.normal(0.0, 0.3, (m, 3))  # one control step of motion
+    jumped = rng.random(m) < 0.05  # respawned since: far from where their lists were found
+    pos[jumped] = _swarm(kind, int(jumped.sum()), rng)
+    bi, bd = _brute_knn(pos, k)
+    other = _swarm(kind, m, rng)
+    wrong_idx = rng.integers(-1, m, (m, k))
+    nan_prev = prev_pos.copy()
+    nan_prev[::3] = np.nan
+    for warm in ((prev_pos, prev_idx, prev_dist), (other, *_grid_knn(other, k)),
+                 (prev_pos, wrong_idx, np.zeros((m, k))), (nan_prev, prev_idx, prev_dist), (pos, bi, bd)):
+        gi, gd = _warm_knn(pos, k, *warm)
+        np.testing.assert_array_equal(gi, bi)
+        np.testing.assert_array_equal(gd, bd)
+
+
 def test_knn_grid_ties_go_to_the_lower_index_and_k_beyond_the_swarm_pads():
     # UAV 0 at the origin, 1..4 all at exactly 3 m from it (one per axis direction), 5 at 4 m
     pos = np.array([[0, 0, 0], [0, 3, 0], [3, 0, 0], [0, 0, 3], [-3, 0, 0], [4, 0, 0.0]]) + 100.0

@@ -133,12 +133,15 @@ k_nearest_kernel = njit(cache=True)(_k_nearest) if njit is not None else None
 KNN_GRID_MIN_UAVS = 48  # from here on the grid search is faster than the O(M^2) loop (bench env)
 
 
-def nearest_neighbours_compiled(pos_m: np.ndarray, k: int, sensing_range_m: float, grid: bool | None = None):
+def nearest_neighbours_compiled(pos_m: np.ndarray, k: int, sensing_range_m: float, grid: bool | None = None,
+                                prev=None):
     """Compiled twin of :func:`~hetnet_uav.env.observation.nearest_neighbours` (same
     ``(idx, dist_m, mask)`` result, ~20x faster at M = 30); numpy fallback without numba.
 
     :param grid: search over a uniform grid (True), by brute force (False); None: the grid
         from ``KNN_GRID_MIN_UAVS`` UAVs on.
+    :param prev: ``(pos_m (M, 3), idx (M, K), dist_m (M, K))`` of the last search, to start the
+        grid search from (:func:`~hetnet_uav.sim.kernels.knn_grid_warm`; the same result).
     """
     if k_nearest_kernel is None:  # pragma: no cover
         from .observation import nearest_neighbours
@@ -149,9 +152,13 @@ def nearest_neighbours_compiled(pos_m: np.ndarray, k: int, sensing_range_m: floa
     idx = np.empty((m, k), dtype=np.int64)
     dist = np.empty((m, k))
     if grid if grid is not None else m >= KNN_GRID_MIN_UAVS:
-        from hetnet_uav.sim.kernels import knn_grid
+        from hetnet_uav.sim.kernels import knn_grid, knn_grid_warm
 
-        knn_grid(pos, int(k), idx, dist)
+        if prev is not None and prev[0].shape == pos.shape and prev[1].shape == (m, k) == prev[2].shape:
+            knn_grid_warm(pos, int(k), idx, dist, np.ascontiguousarray(prev[0], dtype=np.float64),
+                          np.ascontiguousarray(prev[1], dtype=np.int64), np.ascontiguousarray(prev[2], dtype=np.float64))
+        else:
+            knn_grid(pos, int(k), idx, dist)
     else:
         k_nearest_kernel(pos, int(k), idx, dist)
     return idx, dist, dist <= sensing_range_m

@@ -401,6 +401,106 @@ def knn_grid(pos, k, nb_idx, nb_dist):  # pragma: no cover - compiled
             nb_dist[i, q] = bd[q]
 
 
+_KNN_WARM_MAX_CELLS = 2.0  # a warm bound beyond this many cell edges: the ring search instead
+
+
+@njit(cache=True, inline="always")
+def _knn_scan_within(sp, order, s0, s1, i, px, py, pz, k, bi, bd, lim_m, lim2_hi):  # pragma: no cover - compiled
+    """:func:`_knn_scan` offering only the UAVs at most ``lim_m`` away (``lim2_hi``, a square
+    safely above ``lim_m**2``, rejects most without the square root)."""
+    last = k - 1
+    for s in range(s0, s1):
+        dx = sp[s, 0] - px
+        dy = sp[s, 1] - py
+        dz = sp[s, 2] - pz
+        d2 = (dx * dx + dz * dz) + dy * dy  # einsum's order, as in _knn_scan
+        if d2 > lim2_hi:
+            continue
+        dd = math.sqrt(d2)
+        j = order[s]
+        if dd > lim_m or j == i:
+            continue
+        if dd < bd[last] or (dd == bd[last] and j < bi[last]):
+            q = last
+            while q > 0 and (dd < bd[q - 1] or (dd == bd[q - 1] and j < bi[q - 1])):
+                bd[q] = bd[q - 1]
+                bi[q] = bi[q - 1]
+                q -= 1
+            bd[q] = dd
+            bi[q] = j
+
+
+@njit(cache=True)
+def knn_grid_warm(pos, k, nb_idx, nb_dist, prev_pos, prev_idx, prev_dist):  # pragma: no cover - compiled
+    """:func:`knn_grid` (the same lists, bit for bit) warm-started from the last search:
+    ``prev_idx`` / ``prev_dist (M, K)`` found at ``prev_pos (M, 3)`` [m].
+
+    UAV i's K previous neighbours j are now at most ``lim_i = max_j (prev_dist_ij + |dp_i| +
+    |dp_j|)`` away (``dp``: the moves since), so its K nearest lie within ``lim_i``: only the
+    cells overlapping the box of half-width ``lim_i`` are scanned, and only UAVs within
+    ``lim_i`` are offered. If K of them are found, no UAV outside can be nearer (the list is
+    exact whatever the previous lists were); else, and when the bound is not finite or
+    spans more than ``_KNN_WARM_MAX_CELLS`` cells, the ring search of :func:`knn_grid`. A
+    step moves UAVs by a fraction of a cell, so the box is ~2 cells wide where the rings
+    scan 3 to 5 (about half the time at M = 300 to 3000).
+    """
+    m = pos.shape[0]
+    lo, h, dims, start, order, cell = grid_build(pos, 1e-9, max(m, 1))
+    sp = sorted_positions(pos, order)
+    slack_m = _grid_slack_m(lo, h, dims)
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    moved_m = np.empty(m)
+    for i in range(m):
+        dx = pos[i, 0] - prev_pos[i, 0]
+        dy = pos[i, 1] - prev_pos[i, 1]
+        dz = pos[i, 2] - prev_pos[i, 2]
+        moved_m[i] = math.sqrt(dx * dx + dy * dy + dz * dz)  # NaN for a non-finite row: no bound
+    bi = np.empty(max(k, 1), dtype=np.int64)
+    bd = np.empty(max(k, 1))
+    for i in range(m):
+        if cell[i] < 0:
+            for q in range(k):
+                nb_idx[i, q] = -1
+                nb_dist[i, q] = np.inf
+    for si in range(order.shape[0]):
+        i = order[si]
+        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+        for q in range(k):
+            bi[q] = -1
+            bd[q] = np.inf
+        lim = 0.0
+        for q in range(k):
+            j = prev_idx[i, q]
+            if j < 0 or j >= m:
+                lim = np.inf
+                break
+            lim = max(lim, prev_dist[i, q] + moved_m[i] + moved_m[j])
+        found = False
+        if k > 0 and lim <= _KNN_WARM_MAX_CELLS * h:  # False for NaN
+            lim = lim * (1.0 + 1e-12)  # the sum's rounding: else an unmoved pair may fall just outside (a fallback)
+            w = lim * (1.0 + 1e-9) + slack_m  # a UAV outside the box is farther than lim
+            x0, x1 = max(int(math.floor((px - w - lo[0]) / h)), 0), min(int(math.floor((px + w - lo[0]) / h)), nx - 1)
+            y0, y1 = max(int(math.floor((py - w - lo[1]) / h)), 0), min(int(math.floor((py + w - lo[1]) / h)), ny - 1)
+            z0, z1 = max(int(math.floor((pz - w - lo[2]) / h)), 0), min(int(math.floor((pz + w - lo[2]) / h)), nz - 1)
+            lim2_hi = lim * lim * (1.0 + 1e-9)
+            if z0 <= z1:
+                for x in range(x0, x1 + 1):
+                    for y in range(y0, y1 + 1):
+                        col = (x * ny + y) * nz
+                        _knn_scan_within(sp, order, start[col + z0], start[col + z1 + 1], i, px, py, pz, k, bi, bd,
+                                         lim, lim2_hi)
+            found = bd[k - 1] < np.inf
+            if not found:
+                for q in range(k):
+                    bi[q] = -1
+                    bd[q] = np.inf
+        if k > 0 and not found:
+            _knn_rings(sp, order, start, lo, dims, h, slack_m, cell[i], i, px, py, pz, k, bi, bd)
+        for q in range(k):
+            nb_idx[i, q] = bi[q]
+            nb_dist[i, q] = bd[q]
+
+
 @njit(cache=True)
 def knn_update(pos, moved, nb_idx, nb_dist):  # pragma: no cover - compiled
     """Bring the K-nearest lists ``nb_idx`` / ``nb_dist (M, K)`` of :func:`knn_grid` up to
