@@ -119,10 +119,17 @@ class PromptEncoder:
     def plain_body_rest(self, body: str) -> tuple[bytes, bytes]:
         """:meth:`plain_body` in parts: the JSON after :attr:`json_prefix` (closing quote
         included) and the hex digest as ASCII bytes (a transcript line takes both as chunks)."""
-        raw = body.encode("ascii")
-        h = self._sha.copy()
-        h.update(raw)
-        return raw.replace(b"\n", b"\\n") + b'"', hexlify(h.digest())
+        return self.plain_body_rests((body,))[0]
+
+    def plain_body_rests(self, bodies) -> list[tuple[bytes, bytes]]:
+        """:meth:`plain_body_rest` of every body, in order (one call for a tick's batch)."""
+        out, sha_copy = [], self._sha.copy
+        for body in bodies:
+            raw = body.encode("ascii")
+            h = sha_copy()
+            h.update(raw)
+            out.append((raw.replace(b"\n", b"\\n") + b'"', hexlify(h.digest())))
+        return out
 
 
 def _clean(x):

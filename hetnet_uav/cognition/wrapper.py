@@ -23,6 +23,7 @@ step) and ``llm_failures_step``.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import time
@@ -75,6 +76,8 @@ class CognitiveSwarmEnv:
     def __init__(self, env, cfg, run_dir: Optional[str | Path] = None, edge_backend=None, haps_backend=None,
                  batch_calls: bool = True):
         self.env, self.cfg = env, cfg
+        # parse_weights' weights are on the simplex: the core env writes them unchecked
+        self._write_parsed_weights = getattr(env, "set_parsed_weights", env.set_weights)
         self.batch_calls = bool(batch_calls)
         self._answer_json: dict[str, tuple] = {}  # answer text -> (parse, JSON of answer / parsed / outcome / failure)
         self._edge_prompt_json = PromptEncoder(EDGE_ROLE_LINE)  # the edge bodies follow it
@@ -292,6 +295,16 @@ class CognitiveSwarmEnv:
         start = self._int_start if idx is None else self._int_start[idx]
         total = self._int_alpha if idx is None else self._int_alpha[idx]
         steps = step - start
+        if idx is not None and len(steps) <= 8:  # a few flights ended: per row, no array passes
+            w = None
+            a = np.empty((len(steps), 3))
+            for r, n in enumerate(steps.tolist()):
+                if n > 0:
+                    a[r] = total[r] / n
+                else:  # nothing accumulated yet: the weights in force
+                    w = np.asarray(self.env.weights) if w is None else w
+                    a[r] = w[idx[r]]
+            return a
         a = total / np.maximum(steps, 1)[:, None]
         empty = steps == 0
         if np.count_nonzero(empty):  # nothing accumulated yet: the weights in force
@@ -450,7 +463,7 @@ class CognitiveSwarmEnv:
             self._record(r, outcome, None if parsed is None else [float(x) for x in parsed])
         self._feed_breaker(self.edge_breaker, outcomes)
         if ok_idx:
-            self.env.set_weights(np.asarray(ok_w), np.asarray(ok_idx, dtype=np.int64))
+            self._write_parsed_weights(np.asarray(ok_w), np.asarray(ok_idx, dtype=np.int64))
             self._applied_idx.extend(ok_idx)
             self.totals["edge_applied"] += len(ok_idx)
 
@@ -478,13 +491,14 @@ class CognitiveSwarmEnv:
         # the common case, records to the file only and plain prompt bodies: applied lines inline
         plain = line_of.plain if line_of is not None and dicts is None else None
         if plain is not None:
-            head, who, n_who, mid_p, plain_rest, sha_key, bodies, answer_tail = plain
+            head, who, n_who, mid_p, plain_rests, sha_key, bodies, answer_tail = plain
+            parts = plain_rests([bodies[i] for i in pos])  # one call for the batch: (JSON rest, digest) each
         rows: list = []  # per call: row of its weights in ok_w, -1 failed, -2 discarded
         ok_w: list = []  # the distinct applied weights
         # id(completion) -> (answer info, parse, row in ok_w or -1, failure, its line's tail or None)
         by_completion: dict = {}
         comps, answer_info, callers = b.completions, self._answer_json.get, b.requests.callers
-        for i, discarded in zip(pos, disc):
+        for i, discarded, part in zip(pos, disc, parts if plain is not None else itertools.repeat(None)):
             c = comps[i]
             if discarded:
                 rows.append(-2)
@@ -512,8 +526,7 @@ class CognitiveSwarmEnv:
             rows.append(row)
             if plain is not None:  # what line_of appends, without the call
                 u = callers[i]
-                rest, sha = plain_rest(bodies[i])
-                lines += (head, who[u] if 0 <= u < n_who else line_of.who(u), mid_p, rest, sha_key, sha, tail)
+                lines += (head, who[u] if 0 <= u < n_who else line_of.who(u), mid_p, part[0], sha_key, part[1], tail)
             elif line_of is not None:
                 line_of(i, c, info, lines)
             if dicts is not None:
@@ -534,7 +547,7 @@ class CognitiveSwarmEnv:
         ok = row_of >= 0
         if ok_w:
             ok_idx = b.callers[br.pos[ok]]
-            self.env.set_weights(np.asarray(ok_w)[row_of[ok]], ok_idx)
+            self._write_parsed_weights(np.asarray(ok_w)[row_of[ok]], ok_idx)
             self._applied_idx.extend(ok_idx.tolist())
             self.totals["edge_applied"] += int(ok_idx.size)
 
@@ -564,7 +577,7 @@ class CognitiveSwarmEnv:
 
         ``line.who(u)``: the caller chunk of a slot outside the per-UAV table; ``line.plain``:
         when the batch carries plain prompt bodies, the parts of an applied call's line
-        ``(head, caller table, its length, fields before the prompt, body encoder, hash key,
+        ``(head, caller table, its length, fields before the prompt, the batch's body encoder, hash key,
         bodies, answer_tail)`` for :meth:`_apply_edge_batch` to build it inline, else None."""
         backend = self.edge_backend
         enc = json_line  # constants through the encoder itself
@@ -620,9 +633,10 @@ class CognitiveSwarmEnv:
         line.who, line.plain = who_other, None
         if bodies is not None:  # the prompt's JSON opens with the role line's: one chunk with the fields before it
             plain_rest, json_role = encode_prompt.plain_body_rest, encode_prompt.json_prefix
+            plain_rests = encode_prompt.plain_body_rests
             mid_applied_p, mid_discarded_p = mid_applied + json_role, mid_discarded + json_role
             # what an applied call's line is made of (the caller inlines it): see line()
-            line.plain = (head, caller_json, len(caller_json), mid_applied_p, plain_rest, sha_key, bodies, answer_tail)
+            line.plain = (head, caller_json, len(caller_json), mid_applied_p, plain_rests, sha_key, bodies, answer_tail)
         return line
 
     def _warn_failure(self, tier: str, r: Resolution, outcome: str) -> None:

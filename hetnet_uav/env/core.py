@@ -137,6 +137,13 @@ class SwarmEnv:
             raise ValueError(f"alpha has {a.shape[0]} rows but idx selects {sel.size} UAVs")
         self.weights[sel] = a
 
+    def set_parsed_weights(self, alpha: np.ndarray, idx: np.ndarray) -> None:
+        """:meth:`set_weights` without the checks, for weights that are on the simplex by
+        construction (``cognition.parsing.parse_weights``' results, ``(k, 3)``) and slots
+        ``idx (k,)`` of this env: the cognition layer applies ~1000 per tick at M = 1000,
+        where the checks cost as much as the rest of the write."""
+        self.weights[idx] = alpha
+
     # ------------------------------------------------------------------ reset / step
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """Start all M flights anew. Returns ``obs (M, obs_dim) float32`` and an info dict."""
