@@ -278,7 +278,8 @@ class EdgeAgents:
         serv, link = sem.serving[idx].tolist(), sem.link_state[idx].tolist()
         head, tail, zones, line = _STATE_HEAD, _LINK_TAIL, NEIGHBOUR_ZONES, self._examples_line
         raw, width = np.ascontiguousarray(codes, dtype=np.int64).tobytes(), 8 * codes.shape[1]
-        examples = [line(raw[a:a + width]) for a in range(0, len(raw), width)]
+        cached = self._lines.get  # a hit without the call (few distinct lines)
+        examples = [cached(raw[a:a + width]) or line(raw[a:a + width]) for a in range(0, len(raw), width)]
         bodies = [
             f"{head[t]}{_NO_NEIGHBOUR if n < 0 else f'Neighbor UAV-{n} is in the {zones[z]} zone ({d:.1f}m).'}"
             f" Network link to {names[s]}{tail[k]}\n{e}\n{EDGE_TASK}"

@@ -373,9 +373,10 @@ class CallScheduler:
         wall = time.perf_counter() - t0
         n, step = len(requests), int(step)
         due = np.full(n, step + self.latency_steps, dtype=np.int64)
-        for i, c in enumerate(comps):
-            if c.recorded_delay_steps is not None:  # replay: as recorded
-                due[i] = step + int(c.recorded_delay_steps)
+        if getattr(self.backend, "recorded_delays", True):
+            for i, c in enumerate(comps):
+                if c.recorded_delay_steps is not None:  # replay: as recorded
+                    due[i] = step + int(c.recorded_delay_steps)
         callers = np.asarray(requests.callers, dtype=np.int64).reshape(n)
         b = TicketBatch(
             requests, callers, step, t0, wall, comps, due, np.ones(n, dtype=bool), np.zeros(n, dtype=bool),

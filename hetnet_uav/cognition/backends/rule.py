@@ -158,6 +158,7 @@ class RuleEdgeBackend(LLMBackend):
     """
 
     name = "rule"
+    recorded_delays = False  # answers now, never with a recorded delay
 
     def __init__(self, example_blend: float = 0.5, model: str = "rule-edge", cache_size: int = 65536):
         if not 0.0 <= example_blend <= 1.0:
@@ -226,11 +227,16 @@ class RuleEdgeBackend(LLMBackend):
         """:meth:`complete` of every request; equal answers share one (immutable) ``Completion``."""
         out, shared = [], self._completions
         prompts = requests.prompts if isinstance(requests, RequestBatch) else [r.prompt for r in requests]
-        answer = self.answer
-        if isinstance(prompts, PrefixedTexts) and prompts.prefix == EDGE_ROLE_LINE:
-            prompts, answer = prompts.bodies, self.answer_body  # the same texts, without the role line
+        bodies = isinstance(prompts, PrefixedTexts) and prompts.prefix == EDGE_ROLE_LINE
+        if bodies:
+            prompts = prompts.bodies  # the same texts, without the role line
+        match, answer, answer_of = _EDGE_FAST.match, self.answer, self._answer
         for prompt in prompts:
-            text = answer(prompt)
+            if bodies:  # answer_body, inline (one call less per prompt)
+                m = match(prompt)
+                text = answer_of(prompt, m) if m is not None else answer(EDGE_ROLE_LINE + prompt)
+            else:
+                text = answer(prompt)
             c = shared.get(text)
             if c is None:
                 if len(shared) >= self.cache_size:
