@@ -420,6 +420,7 @@ def _knn_scan_within(sp, order, s0, s1, i, px, py, pz, k, bi, bd, lim_m, lim2_hi
         j = order[s]
         if dd > lim_m or j == i:
             continue
+        # _knn_scan's insertion, written out: an inlined helper for it measured 25 % slower
         if dd < bd[last] or (dd == bd[last] and j < bi[last]):
             q = last
             while q > 0 and (dd < bd[q - 1] or (dd == bd[q - 1] and j < bi[q - 1])):
