@@ -488,6 +488,15 @@ class CognitiveSwarmEnv:
         lines = [] if self.transcript.has_file else None
         dicts = [] if self.transcript.keep else None
         line_of = self._batch_line_maker(b, step) if lines is not None and pos else None
+        if all(disc):  # flights that ended with their calls outstanding: their records only
+            for i in pos:
+                if line_of is not None:
+                    line_of(i, b.completions[i], None, lines, True)
+                if dicts is not None:
+                    dicts.append(self._record_dict(self._batch_resolution(b, i, "discarded", step), None, None))
+            self.totals["discarded"] += len(pos)
+            self.transcript.write_lines(lines, dicts, count=len(pos))
+            return
         # the common case, records to the file only and plain prompt bodies: applied lines inline
         plain = line_of.plain if line_of is not None and dicts is None else None
         if plain is not None:
