@@ -82,6 +82,44 @@ def test_batched_run_equals_one_call_at_a_time(tmp_path, monkeypatch, trigger, p
     assert with_bodies and set(with_bodies) == {plain}
 
 
+def test_discard_only_steps_give_what_a_full_tick_pass_gives(tmp_path, monkeypatch):
+    """A step whose only work is discarding the calls of ended flights skips the rest of the
+    tick pass; the infos, α, counters and records equal those of the full pass."""
+    from hetnet_uav.config import compose
+    from hetnet_uav.env.core import SwarmEnv
+
+    taken = []
+    fast = CognitiveSwarmEnv._discards_only
+    monkeypatch.setattr(CognitiveSwarmEnv, "_discards_only",
+                        lambda self, step: taken.append(fast(self, step)) or taken[-1])
+
+    def run(name):
+        cfg = compose(["method=hier_llm", "scenario.num_uavs=40", "scenario.t_max_s=1.3", "seed=5"])
+        env = SwarmEnv(cfg)
+        w = CognitiveSwarmEnv(env, cfg, tmp_path / name)
+        w.reset(seed=5)
+        rng = np.random.default_rng(5)
+        infos, alphas = [], []
+        for _ in range(125):
+            info = w.step(env.join_action(rng.integers(0, env.num_primitives, size=40), env.serving))[4]
+            infos.append({k: v for k, v in info.items() if k.startswith(("llm_", "haps_"))})
+            alphas.append(np.array(env.weights))
+        w.close()
+        return infos, np.array(alphas), dict(w.totals), [_strip(r) for r in read_transcript(tmp_path / name / "llm_transcript.jsonl")]
+
+    infos, alphas, totals, recs = run("fast")
+    assert sum(taken) >= 2  # the short flights end with calls outstanding between ticks
+    monkeypatch.setattr(CognitiveSwarmEnv, "_discards_only", lambda self, step: False)
+    infos_ref, alphas_ref, totals_ref, recs_ref = run("full")
+    np.testing.assert_array_equal(alphas, alphas_ref)
+    assert totals == totals_ref and recs == recs_ref and totals["discarded"] > 0
+    assert len(infos) == len(infos_ref)
+    for a, b in zip(infos, infos_ref):
+        assert a.keys() == b.keys()
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k])
+
+
 def test_batched_lines_are_json_dumps_of_the_records(tmp_path):
     run = _real_run(tmp_path, True, keep_lines=True)
     lines = (run["dir"] / "llm_transcript.jsonl").read_text(encoding="utf-8").splitlines()

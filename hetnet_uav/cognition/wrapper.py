@@ -250,6 +250,11 @@ class CognitiveSwarmEnv:
             ended = self._no_crash  # all False (read-only)
         if self._quiet_step(step):  # 19 of 20 steps: the info keys are the defaults
             info.update(self._quiet_extra)
+        elif self._discards_only(step):  # flights ended with calls outstanding, nothing else due
+            for br in self.edge_sched.resolve_batches(step):
+                self._apply_edge_batch(br)
+            self._flush_transcript()
+            info.update(self._quiet_extra)  # what _ticks would return here: no call, tick or failure
         else:
             info.update(self._ticks(step, ended))
         if self._applied_idx:
@@ -320,6 +325,22 @@ class CognitiveSwarmEnv:
             and not (self.edge_sched is not None and self.edge_sched.has_work(step))
             and not (self.haps_sched is not None and self.haps_sched.has_work(step))
         )
+
+    def _discards_only(self, step: int) -> bool:
+        """At ``step`` only batched calls of ended flights are to be discarded (no tick, no
+        answer due, no per-call ticket): :meth:`_ticks` would do nothing else."""
+        return (
+            self.edge_sched is not None
+            and step % self.n_llm != 0
+            and step % self.n_haps != 0
+            and not (self.haps_sched is not None and self.haps_sched.has_work(step))
+            and self.edge_sched.stale_batches_only(step)
+        )
+
+    def _flush_transcript(self) -> None:
+        if self.transcript.count != self._flushed_count:
+            self.transcript.flush()
+            self._flushed_count = self.transcript.count
 
     def _set_directives(self, codes) -> None:
         d = np.array(codes, dtype=np.int64)
@@ -397,9 +418,7 @@ class CognitiveSwarmEnv:
         if self.haps_sched is not None:
             self.haps_sched.fast_fail = self.haps_breaker.state == "open"
             self._apply_haps(self.haps_sched.resolve(step))
-        if self.transcript.count != self._flushed_count:
-            self.transcript.flush()
-            self._flushed_count = self.transcript.count
+        self._flush_transcript()
         extra["haps_macro_reward"] = self.haps_macro_reward
         extra["haps_directives"] = self.haps_directives
         self._refresh_quiet()
