@@ -261,6 +261,9 @@ class TicketBatch:
     open: np.ndarray  # (R,) bool, fate not decided yet
     stale: np.ndarray  # (R,) bool, the caller's flight ended (discard)
     callers_sorted: bool = False  # callers strictly ascending (discard by binary search)
+    # (R,) (JSON of the prompt after its role line, SHA-256 hex) of plain prompt bodies, for the
+    # records; made by the caller right after submission, while the bodies are in cache
+    prompt_parts: Optional[list] = None
 
     def ticket(self, i: int) -> Ticket:
         """Call ``i`` as a :class:`Ticket` (the per-call paths: discarded, drained)."""

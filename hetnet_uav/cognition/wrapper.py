@@ -23,7 +23,6 @@ step) and ``llm_failures_step``.
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
 import time
@@ -385,7 +384,9 @@ class CognitiveSwarmEnv:
                     bodies = None if tick.bodies is None else tick.bodies[:n_send]
                     reqs = RequestBatch("edge", send_idx.tolist(), tick.prompts[:n_send], t_s, bodies=bodies)
                     if self.batch_calls and self.edge_sched.batchable:
-                        self.edge_sched.submit_batch(reqs, step)
+                        b = self.edge_sched.submit_batch(reqs, step)
+                        if bodies is not None and self.transcript.has_file:  # the records' prompt parts, now
+                            b.prompt_parts = self._edge_prompt_json.plain_body_rests(bodies)
                     else:
                         self.edge_sched.submit(list(reqs), step)
                     self.flight_calls[send_idx] += 1
@@ -520,13 +521,15 @@ class CognitiveSwarmEnv:
         plain = line_of.plain if line_of is not None and dicts is None else None
         if plain is not None:
             head, who, n_who, mid_p, plain_rests, sha_key, bodies, answer_tail = plain
-            parts = plain_rests([bodies[i] for i in pos])  # one call for the batch: (JSON rest, digest) each
+            if b.prompt_parts is None:
+                b.prompt_parts = plain_rests(bodies)  # (JSON rest, digest) of every call, once
+            parts = b.prompt_parts
         rows: list = []  # per call: row of its weights in ok_w, -1 failed, -2 discarded
         ok_w: list = []  # the distinct applied weights
         # id(completion) -> (answer info, parse, row in ok_w or -1, failure, its line's tail or None)
         by_completion: dict = {}
         comps, answer_info, callers = b.completions, self._answer_json.get, b.requests.callers
-        for i, discarded, part in zip(pos, disc, parts if plain is not None else itertools.repeat(None)):
+        for i, discarded in zip(pos, disc):
             c = comps[i]
             if discarded:
                 rows.append(-2)
@@ -554,7 +557,8 @@ class CognitiveSwarmEnv:
             rows.append(row)
             if plain is not None:  # what line_of appends, without the call
                 u = callers[i]
-                lines += (head, who[u] if 0 <= u < n_who else line_of.who(u), mid_p, part[0], sha_key, part[1], tail)
+                rest, sha = parts[i]
+                lines += (head, who[u] if 0 <= u < n_who else line_of.who(u), mid_p, rest, sha_key, sha, tail)
             elif line_of is not None:
                 line_of(i, c, info, lines)
             if dicts is not None:
@@ -651,7 +655,7 @@ class CognitiveSwarmEnv:
             who = caller_json[u] if 0 <= u < len(caller_json) else who_other(u)
             # chunks, not concatenations: the one write joins them (each concatenation copies the line so far)
             if bodies is not None:  # the role line and a plain body: no escaping pass
-                rest, sha = plain_rest(bodies[i])
+                rest, sha = plain_rest(bodies[i]) if b.prompt_parts is None else b.prompt_parts[i]
                 out += (head, who, mid_discarded_p if discarded else mid_applied_p, rest, sha_key, sha, tail)
             else:
                 prompt_json, sha = encode_prompt(prompts[i])
