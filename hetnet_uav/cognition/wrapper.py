@@ -3,7 +3,7 @@
 Per control step (T_fast): the wrapped env steps; interval sums (scalarized reward, α,
 crash) advance; at T_LLM ticks the edge agents of the triggered UAVs are prompted and at
 T_HAPS ticks the HAPS controller — all prompts of a tick go out at once; answers whose time
-has come (see :mod:`.scheduler`) are parsed and applied with ``env.set_weights`` /
+has come (see :mod:`.scheduler`) are parsed and applied with ``env.set_parsed_weights`` /
 ``env.apply_haps_directive``. Applied after the step that reaches step k + n, so the
 transition starting at k + n is the first one they govern (``info["alpha"]`` of the env
 shows it). The env built the observation returned at step k + n before the answer was
@@ -502,7 +502,7 @@ class CognitiveSwarmEnv:
 
     def _apply_edge_batch(self, br: BatchResolution) -> None:
         """:meth:`_apply_edge` for the calls of one batch decided at ``br.step``: the same counters,
-        weights (one ``env.set_weights``) and records, in submission order (one write)."""
+        weights (one ``env.set_parsed_weights``) and records, in submission order (one write)."""
         b, step = br.batch, br.step
         pos, disc = br.pos.tolist(), br.discarded.tolist()
         lines = [] if self.transcript.has_file else None
