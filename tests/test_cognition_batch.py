@@ -105,7 +105,8 @@ def test_discard_only_steps_give_what_a_full_tick_pass_gives(tmp_path, monkeypat
             infos.append({k: v for k, v in info.items() if k.startswith(("llm_", "haps_"))})
             alphas.append(np.array(env.weights))
         w.close()
-        return infos, np.array(alphas), dict(w.totals), [_strip(r) for r in read_transcript(tmp_path / name / "llm_transcript.jsonl")]
+        recs = [_strip(r) for r in read_transcript(tmp_path / name / "llm_transcript.jsonl")]
+        return infos, np.array(alphas), dict(w.totals), recs
 
     infos, alphas, totals, recs = run("fast")
     assert sum(taken) >= 2  # the short flights end with calls outstanding between ticks

@@ -458,7 +458,8 @@ class CallScheduler:
     def stale_batches_only(self, step: int) -> bool:
         """At ``step`` the only work is discarding batched calls of ended flights (none due,
         no per-call ticket to decide)."""
-        return self._batch_flagged and bool(self.batches) and step < self._batch_next_due and not self._tickets_have_work(step)
+        return (self._batch_flagged and bool(self.batches) and step < self._batch_next_due
+                and not self._tickets_have_work(step))
 
     def _batches_have_work(self, step: int) -> bool:
         return bool(self.batches) and (step >= self._batch_next_due or self._batch_flagged)

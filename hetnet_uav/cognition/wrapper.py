@@ -513,7 +513,8 @@ class CognitiveSwarmEnv:
                 if line_of is not None:
                     line_of(i, b.completions[i], None, lines, True)
                 if dicts is not None:
-                    dicts.append(self._record_dict(self._batch_resolution(b, i, "discarded", step), None, None))
+                    r = self._batch_resolution(b, i, "discarded", step)
+                    dicts.append(self._record_dict(r, None, None))
             self.totals["discarded"] += len(pos)
             self.transcript.write_lines(lines, dicts, count=len(pos))
             return
@@ -536,7 +537,8 @@ class CognitiveSwarmEnv:
                 if line_of is not None:
                     line_of(i, c, None, lines, True)
                 if dicts is not None:
-                    dicts.append(self._record_dict(self._batch_resolution(b, i, "discarded", step), None, None))
+                    r = self._batch_resolution(b, i, "discarded", step)
+                    dicts.append(self._record_dict(r, None, None))
                 continue
             known = by_completion.get(id(c))  # equal answers often share one completion (b holds them)
             if known is None:
@@ -668,7 +670,8 @@ class CognitiveSwarmEnv:
             plain_rests = encode_prompt.plain_body_rests
             mid_applied_p, mid_discarded_p = mid_applied + json_role, mid_discarded + json_role
             # what an applied call's line is made of (the caller inlines it): see line()
-            line.plain = (head, caller_json, len(caller_json), mid_applied_p, plain_rests, sha_key, bodies, answer_tail)
+            line.plain = (head, caller_json, len(caller_json), mid_applied_p, plain_rests, sha_key, bodies,
+                          answer_tail)
         return line
 
     def _warn_failure(self, tier: str, r: Resolution, outcome: str) -> None:

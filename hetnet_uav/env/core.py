@@ -195,7 +195,8 @@ class SwarmEnv:
         if self._nb_pos is not None and np.array_equal(pos, self._nb_pos):
             return self._nb
         prev = None if self._nb_pos is None else (self._nb_pos, self._nb[0], self._nb[1])  # a warm start
-        self._nb = nearest_neighbours_compiled(pos, max(1, self.obs_builder.k), self.obs_builder.range_m, prev=prev)
+        self._nb = nearest_neighbours_compiled(pos, max(1, self.obs_builder.k), self.obs_builder.range_m,
+                                               prev=prev)
         self._nb_pos = pos.copy()
         return self._nb
 

@@ -155,8 +155,9 @@ def nearest_neighbours_compiled(pos_m: np.ndarray, k: int, sensing_range_m: floa
         from hetnet_uav.sim.kernels import knn_grid, knn_grid_warm
 
         if prev is not None and prev[0].shape == pos.shape and prev[1].shape == (m, k) == prev[2].shape:
-            knn_grid_warm(pos, int(k), idx, dist, np.ascontiguousarray(prev[0], dtype=np.float64),
-                          np.ascontiguousarray(prev[1], dtype=np.int64), np.ascontiguousarray(prev[2], dtype=np.float64))
+            prev_pos, prev_idx, prev_dist = (np.ascontiguousarray(a, dtype=t)
+                                             for a, t in zip(prev, (np.float64, np.int64, np.float64)))
+            knn_grid_warm(pos, int(k), idx, dist, prev_pos, prev_idx, prev_dist)
         else:
             knn_grid(pos, int(k), idx, dist)
     else:

@@ -229,7 +229,8 @@ class Airspace:
             n = _round_size(need, asked, accepted)
             s, t = self._candidates(rng, n)
             # a target is checked only where its spawn passed (same answer, half the work)
-            ok = self._spaced_split(t, avoid_t, grid_t, targets, self._spaced_split(s, avoid_p, grid_p, spawns))
+            ok_spawn = self._spaced_split(s, avoid_p, grid_p, spawns)
+            ok = self._spaced_split(t, avoid_t, grid_t, targets, ok_spawn)
             asked, accepted = asked + n, accepted + int(ok.sum())
             # survivors are spaced from every earlier candidate, hence from each other; a
             # candidate rejected only because of an earlier rejected one is retried next round

@@ -478,11 +478,14 @@ def knn_grid_warm(pos, k, nb_idx, nb_dist, prev_pos, prev_idx, prev_dist):  # pr
             lim = max(lim, prev_dist[i, q] + moved_m[i] + moved_m[j])
         found = False
         if k > 0 and lim <= _KNN_WARM_MAX_CELLS * h:  # False for NaN
-            lim = lim * (1.0 + 1e-12)  # the sum's rounding: else an unmoved pair may fall just outside (a fallback)
+            lim = lim * (1.0 + 1e-12)  # the sum's rounding: else an unmoved pair may fall outside (a fallback)
             w = lim * (1.0 + 1e-9) + slack_m  # a UAV outside the box is farther than lim
-            x0, x1 = max(int(math.floor((px - w - lo[0]) / h)), 0), min(int(math.floor((px + w - lo[0]) / h)), nx - 1)
-            y0, y1 = max(int(math.floor((py - w - lo[1]) / h)), 0), min(int(math.floor((py + w - lo[1]) / h)), ny - 1)
-            z0, z1 = max(int(math.floor((pz - w - lo[2]) / h)), 0), min(int(math.floor((pz + w - lo[2]) / h)), nz - 1)
+            x0 = max(int(math.floor((px - w - lo[0]) / h)), 0)
+            x1 = min(int(math.floor((px + w - lo[0]) / h)), nx - 1)
+            y0 = max(int(math.floor((py - w - lo[1]) / h)), 0)
+            y1 = min(int(math.floor((py + w - lo[1]) / h)), ny - 1)
+            z0 = max(int(math.floor((pz - w - lo[2]) / h)), 0)
+            z1 = min(int(math.floor((pz + w - lo[2]) / h)), nz - 1)
             lim2_hi = lim * lim * (1.0 + 1e-9)
             if z0 <= z1:
                 for x in range(x0, x1 + 1):

@@ -91,7 +91,8 @@ class LLMBackend:
     name = "base"
     is_async = False
     model = ""
-    recorded_delays = True  # completions may carry a recorded delay (replay); False lets the scheduler skip the check
+    # completions may carry a recorded delay (replay); False lets the scheduler skip the check
+    recorded_delays = True
 
     def complete(self, request: Request) -> Completion:  # pragma: no cover - interface
         raise NotImplementedError
