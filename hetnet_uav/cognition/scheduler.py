@@ -261,9 +261,21 @@ class TicketBatch:
     open: np.ndarray  # (R,) bool, fate not decided yet
     stale: np.ndarray  # (R,) bool, the caller's flight ended (discard)
     callers_sorted: bool = False  # callers strictly ascending (discard by binary search)
-    # (R,) (JSON of the prompt after its role line, SHA-256 hex) of plain prompt bodies, for the
-    # records; made by the caller right after submission, while the bodies are in cache
-    prompt_parts: Optional[list] = None
+    # ((R,) JSON of each prompt after its role line, (R,) SHA-256 hex) of plain prompt bodies, for
+    # the records; made by the caller right after submission, while the bodies are in cache
+    prompt_parts: Optional[tuple] = None
+    # (k,) positions marked stale since the last resolution (ascending arrays; the discard-only
+    # steps resolve them without a pass over the batch's columns)
+    stale_new: list = field(default_factory=list)
+    n_open: int = -1  # open calls (-1: all R, set in __post_init__)
+    due_min: int = 0  # the smallest due step at submission (a lower bound for the open calls)
+    line_consts: Optional[tuple] = None  # the records' batch-wide parts (made by the wrapper)
+
+    def __post_init__(self):
+        if self.n_open < 0:
+            self.n_open = int(np.count_nonzero(self.open))
+        if self.due.size:
+            self.due_min = int(self.due.min())
 
     def ticket(self, i: int) -> Ticket:
         """Call ``i`` as a :class:`Ticket` (the per-call paths: discarded, drained)."""
@@ -419,30 +431,27 @@ class CallScheduler:
 
     def discard(self, callers) -> None:
         """Mark the outstanding calls of these callers stale (their UAV's flight ended)."""
-        callers = set(int(c) for c in callers)
-        if not callers:
+        ids = np.unique(np.asarray(callers, dtype=np.int64).reshape(-1))  # ascending
+        if not ids.size:
             return
-        for t in self.pending:
-            if t.request.caller in callers:
-                t.stale = True
-                self._flagged = True
-        ids = None
+        if self.pending:
+            gone = set(ids.tolist())
+            for t in self.pending:
+                if t.request.caller in gone:
+                    t.stale = True
+                    self._flagged = True
         for b in self.batches:
             if b.callers_sorted:  # the edge ticks' callers ascend (np.flatnonzero): binary search
-                if ids is None:
-                    ids = np.fromiter(callers, dtype=np.int64, count=len(callers))
                 hit = np.minimum(np.searchsorted(b.callers, ids), b.callers.size - 1)
-                hit = hit[(b.callers[hit] == ids) & b.open[hit]]
-                if hit.size:
-                    b.stale[hit] = True
-                    self._batch_flagged = True
-                continue
-            hit = np.zeros(b.callers.shape, dtype=bool)  # a few flights end per step: one comparison each
-            for c in callers:
-                hit |= b.callers == c
-            hit &= b.open
-            if hit.any():
-                b.stale |= hit
+                hit = hit[(b.callers[hit] == ids) & b.open[hit] & ~b.stale[hit]]  # ascending
+            else:
+                mask = np.zeros(b.callers.shape, dtype=bool)  # a few flights end per step: one comparison each
+                for c in ids.tolist():
+                    mask |= b.callers == c
+                hit = np.flatnonzero(mask & b.open & ~b.stale)
+            if hit.size:
+                b.stale[hit] = True
+                b.stale_new.append(hit)
                 self._batch_flagged = True
 
     def has_work(self, step: int) -> bool:
@@ -469,18 +478,42 @@ class CallScheduler:
         discarded at the first step after their flight ended, the others apply at their due step."""
         if not self._batches_have_work(step):
             return []
+        if step < self._batch_next_due:  # nothing due: only the calls marked stale since the last time
+            return self._resolve_stale(step)
         out, keep = [], []
         for b in self.batches:
             ready = b.open & (b.stale | (b.due <= step))
+            b.stale_new = []
             if ready.any():
                 pos = np.flatnonzero(ready)
                 out.append(BatchResolution(b, pos, b.stale[pos], step))
                 b.open[pos] = False
-            if b.open.any():
+                b.n_open -= int(pos.size)
+            if b.n_open:
                 keep.append(b)
         self.batches = keep
         self._batch_flagged = False  # every open stale call was ready: none is left
         self._batch_next_due = min((int(b.due[b.open].min()) for b in keep), default=math.inf)
+        return out
+
+    def _resolve_stale(self, step: int) -> list[BatchResolution]:
+        """:meth:`resolve_batches` at a step where no call is due: the positions :meth:`discard`
+        listed, discarded, without a pass over the batches' columns."""
+        out = []
+        for b in self.batches:
+            if not b.stale_new:
+                continue
+            new = b.stale_new
+            pos = new[0] if len(new) == 1 else np.unique(np.concatenate(new))
+            b.stale_new = []
+            out.append(BatchResolution(b, pos, np.ones(pos.size, dtype=bool), step))
+            b.open[pos] = False
+            b.n_open -= int(pos.size)
+        if any(b.n_open == 0 for b in self.batches):
+            self.batches = [b for b in self.batches if b.n_open]
+            # a lower bound (the due steps of closed calls may count): a step it names early does a full pass
+            self._batch_next_due = min((b.due_min for b in self.batches), default=math.inf)
+        self._batch_flagged = False
         return out
 
     def resolve(self, step: int) -> list[Resolution]:

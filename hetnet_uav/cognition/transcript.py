@@ -119,17 +119,20 @@ class PromptEncoder:
     def plain_body_rest(self, body: str) -> tuple[bytes, bytes]:
         """:meth:`plain_body` in parts: the JSON after :attr:`json_prefix` (closing quote
         included) and the hex digest as ASCII bytes (a transcript line takes both as chunks)."""
-        return self.plain_body_rests((body,))[0]
+        rests, shas = self.plain_body_rests((body,))
+        return rests[0], shas[0]
 
-    def plain_body_rests(self, bodies) -> list[tuple[bytes, bytes]]:
-        """:meth:`plain_body_rest` of every body, in order (one call for a tick's batch)."""
-        out, sha_copy = [], self._sha.copy
+    def plain_body_rests(self, bodies) -> tuple[list[bytes], list[bytes]]:
+        """:meth:`plain_body_rest` of every body, in order, as two lists ``(rests, digests)``
+        (one call for a tick's batch; the lines take each as a column)."""
+        rests, shas, sha_copy = [], [], self._sha.copy
         for body in bodies:
             raw = body.encode("ascii")
             h = sha_copy()
             h.update(raw)
-            out.append((raw.replace(b"\n", b"\\n") + b'"', hexlify(h.digest())))
-        return out
+            rests.append(raw.replace(b"\n", b"\\n") + b'"')
+            shas.append(hexlify(h.digest()))
+        return rests, shas
 
 
 def _clean(x):
@@ -182,6 +185,12 @@ def _compress_segment(plain: Path) -> Path:
     os.replace(tmp, gz)
     plain.unlink()
     return gz
+
+
+# Chunks joined per write in ``write_lines``: ~50 lines, ~60 kB, below glibc's 128 kB mmap threshold,
+# so each piece reuses freed heap memory. One join of a tick's ~1 MB took a fresh mapping each time:
+# ~256 page faults, 1.0-1.2 ms at M = 1000 against 0.1 ms for the same join in warm memory.
+_WRITE_CHUNKS = 350
 
 
 class TranscriptWriter:
@@ -241,9 +250,16 @@ class TranscriptWriter:
         :attr:`has_file`) and ``records`` the dicts (needed when ``keep``). No clean-up pass (as ``fast``)."""
         n = count if count is not None else len(records if records is not None else lines)  # one chunk a line
         if self._fh is not None:
-            data = b"".join(lines)
-            self._fh.write(data)
-            self._bytes += len(data)
+            step = _WRITE_CHUNKS
+            if len(lines) <= step:
+                data = b"".join(lines)
+                self._fh.write(data)
+                self._bytes += len(data)
+            else:  # a tick's ~1 MB in pieces that fit the heap's reused memory (see _WRITE_CHUNKS)
+                write, total = self._fh.write, 0
+                for k in range(0, len(lines), step):
+                    total += write(b"".join(lines[k:k + step]))
+                self._bytes += total
         if self.keep:
             self.records.extend(records)
         self.count += n

@@ -28,6 +28,7 @@ import math
 import time
 import uuid
 from pathlib import Path
+from itertools import chain, repeat
 from typing import Any, Optional
 
 import numpy as np
@@ -273,7 +274,7 @@ class CognitiveSwarmEnv:
             n = int(self.flight_latency_n[u])
             ep["llm_mean_latency_s"] = float(self.flight_latency_sum_s[u] / n) if n else None
         if self.edge_sched is not None:
-            self.edge_sched.discard(idx.tolist())
+            self.edge_sched.discard(idx)
         for arr in (
             self.flight_calls,
             self.flight_failures,
@@ -518,55 +519,13 @@ class CognitiveSwarmEnv:
             self.totals["discarded"] += len(pos)
             self.transcript.write_lines(lines, dicts, count=len(pos))
             return
-        # the common case, records to the file only and plain prompt bodies: applied lines inline
+        # the common case, records to the file only and plain prompt bodies: the lines by columns
         plain = line_of.plain if line_of is not None and dicts is None else None
         if plain is not None:
-            head, who, n_who, mid_p, plain_rests, sha_key, bodies, answer_tail = plain
-            if b.prompt_parts is None:
-                b.prompt_parts = plain_rests(bodies)  # (JSON rest, digest) of every call, once
-            parts = b.prompt_parts
-        rows: list = []  # per call: row of its weights in ok_w, -1 failed, -2 discarded
-        ok_w: list = []  # the distinct applied weights
-        # id(completion) -> (answer info, parse, row in ok_w or -1, failure, its line's tail or None)
-        by_completion: dict = {}
-        comps, answer_info, callers = b.completions, self._answer_json.get, b.requests.callers
-        for i, discarded in zip(pos, disc):
-            c = comps[i]
-            if discarded:
-                rows.append(-2)
-                if line_of is not None:
-                    line_of(i, c, None, lines, True)
-                if dicts is not None:
-                    r = self._batch_resolution(b, i, "discarded", step)
-                    dicts.append(self._record_dict(r, None, None))
-                continue
-            known = by_completion.get(id(c))  # equal answers often share one completion (b holds them)
-            if known is None:
-                text = c.text
-                if text is None:
-                    known = (None, None, -1, "error")
-                else:
-                    info = answer_info(text) or self._answer_info(text)
-                    p = info[0]
-                    if p.weights is not None:
-                        known = (info, p, len(ok_w), None)
-                        ok_w.append(p.weights)
-                    else:
-                        known = (info, p, -1, p.status)
-                known += (None if plain is None else answer_tail(c, known[0], False),)
-                by_completion[id(c)] = known
-            info, p, row, _, tail = known
-            rows.append(row)
-            if plain is not None:  # what line_of appends, without the call
-                u = callers[i]
-                rest, sha = parts[i]
-                lines += (head, who[u] if 0 <= u < n_who else line_of.who(u), mid_p, rest, sha_key, sha, tail)
-            elif line_of is not None:
-                line_of(i, c, info, lines)
-            if dicts is not None:
-                parsed = None if p is None or p.weights is None else [float(x) for x in p.weights]
-                outcome = "error" if p is None else p.status
-                dicts.append(self._record_dict(self._batch_resolution(b, i, "apply", step), outcome, parsed))
+            rows, by_completion, ok_w, lines = self._plain_batch_lines(b, pos, disc, plain, line_of)
+        else:
+            rows, by_completion, ok_w = self._batch_rows(b, pos, disc, line_of, lines, dicts, step)
+        comps = b.completions
         row_of = np.asarray(rows, dtype=np.int64).reshape(len(pos))
         self.totals["discarded"] += int(np.count_nonzero(row_of == -2))
         applied_pos = br.pos[row_of != -2]
@@ -584,6 +543,93 @@ class CognitiveSwarmEnv:
             self._write_parsed_weights(np.asarray(ok_w)[row_of[ok]], ok_idx)
             self._applied_idx.extend(ok_idx.tolist())
             self.totals["edge_applied"] += int(ok_idx.size)
+
+    def _known(self, c, ok_w: list) -> tuple:
+        """(answer info, parse, row in ``ok_w`` or -1, failure or None) of one completion; a
+        parse with weights appends them to ``ok_w``."""
+        text = c.text
+        if text is None:
+            return (None, None, -1, "error")
+        info = self._answer_json.get(text) or self._answer_info(text)
+        p = info[0]
+        if p.weights is not None:
+            ok_w.append(p.weights)
+            return (info, p, len(ok_w) - 1, None)
+        return (info, p, -1, p.status)
+
+    def _batch_rows(self, b, pos: list, disc: list, line_of, lines, dicts, step: int) -> tuple:
+        """Call by call: ``(rows, by_completion, ok_w)`` of the calls ``pos`` of batch ``b``
+        (row of each call's weights in ``ok_w``, -1 failed, -2 discarded; ``id(completion) ->``
+        :meth:`_known`), their lines appended to ``lines`` and their dicts to ``dicts``."""
+        rows: list = []
+        ok_w: list = []  # the distinct applied weights
+        by_completion: dict = {}  # equal answers often share one completion (b holds them)
+        comps = b.completions
+        for i, discarded in zip(pos, disc):
+            c = comps[i]
+            if discarded:
+                rows.append(-2)
+                if line_of is not None:
+                    line_of(i, c, None, lines, True)
+                if dicts is not None:
+                    r = self._batch_resolution(b, i, "discarded", step)
+                    dicts.append(self._record_dict(r, None, None))
+                continue
+            known = by_completion.get(id(c))
+            if known is None:
+                known = by_completion[id(c)] = self._known(c, ok_w)
+            info, p, row, _ = known
+            rows.append(row)
+            if line_of is not None:
+                line_of(i, c, info, lines)
+            if dicts is not None:
+                parsed = None if p is None or p.weights is None else [float(x) for x in p.weights]
+                outcome = "error" if p is None else p.status
+                dicts.append(self._record_dict(self._batch_resolution(b, i, "apply", step), outcome, parsed))
+        return rows, by_completion, ok_w
+
+    def _plain_batch_lines(self, b, pos: list, disc: list, plain: tuple, line_of) -> tuple:
+        """:meth:`_batch_rows` for a batch of plain prompt bodies with records to the file only,
+        by columns: each of the seven chunks of the lines is one list built by C-level
+        ``map``/``zip`` (no Python step per call), the calls' answers looked up once per
+        distinct completion. Returns ``(rows, by_completion, ok_w, lines)``."""
+        head, who, n_who, mid_p, plain_rests, sha_key, bodies, answer_tail = plain
+        if b.prompt_parts is None:
+            b.prompt_parts = plain_rests(bodies)  # (JSON rests, digests) of every call, once
+        rests, shas = b.prompt_parts
+        n = len(pos)
+        if n == len(rests):  # every call of the batch (pos ascends)
+            cs, rests_sel, shas_sel, callers = b.completions, rests, shas, b.requests.callers
+        else:
+            cs = list(map(b.completions.__getitem__, pos))
+            rests_sel, shas_sel = list(map(rests.__getitem__, pos)), list(map(shas.__getitem__, pos))
+            callers = list(map(b.requests.callers.__getitem__, pos))
+        ids = list(map(id, cs))
+        by_completion: dict = {}  # id(completion) -> _known(...) + (its line's tail,)
+        ok_w: list = []
+        row_of: dict = {}
+        tail_of: dict = {}
+        for cid, c in dict(zip(ids, cs)).items():  # the distinct completions (few: answers repeat)
+            known = by_completion[cid] = self._known(c, ok_w)
+            row_of[cid], tail_of[cid] = known[2], answer_tail(c, known[0], False)
+        rows = list(map(row_of.__getitem__, ids))
+        tails = list(map(tail_of.__getitem__, ids))
+        mids = [mid_p] * n
+        if any(disc):  # flights that ended after this tick: their own middle and tail
+            discarded_tail: dict = {}
+            for j in [j for j, d in enumerate(disc) if d]:
+                rows[j] = -2
+                mids[j] = line_of.mid_discarded
+                c = cs[j]
+                t = discarded_tail.get(id(c))
+                tails[j] = t if t is not None else discarded_tail.setdefault(id(c), answer_tail(c, None, True))
+        if n and b.callers.min() >= 0 and b.callers.max() < n_who:  # all in the per-UAV table
+            whos = list(map(who.__getitem__, callers))
+        else:
+            whos = [who[u] if 0 <= u < n_who else line_of.who(u) for u in callers]
+        lines = list(chain.from_iterable(zip(repeat(head, n), whos, mids, rests_sel, repeat(sha_key, n),
+                                             shas_sel, tails)))
+        return rows, by_completion, ok_w, lines
 
     @staticmethod
     def _batch_resolution(b, i: int, status: str, step: int) -> Resolution:
@@ -613,22 +659,26 @@ class CognitiveSwarmEnv:
         when the batch carries plain prompt bodies, the parts of an applied call's line
         ``(head, caller table, its length, fields before the prompt, the batch's body encoder, hash key,
         bodies, answer_tail)`` for :meth:`_apply_edge_batch` to build it inline, else None."""
-        backend = self.edge_backend
         enc = json_line  # constants through the encoder itself
-        head = (f'{{"session": {json_str(self.session)}, "reset": {int(self._resets)}, '
-                f'"tier": {json_str("edge")}, "caller": ').encode("utf-8")
-        t = json_float(round(float(b.requests.sim_time_s), 9))
+        consts = b.line_consts
+        if consts is None:  # what no step changes, once per batch (its flights end over several steps)
+            backend = self.edge_backend
+            head = (f'{{"session": {json_str(self.session)}, "reset": {int(self._resets)}, '
+                    f'"tier": {json_str("edge")}, "caller": ').encode("utf-8")
+            t = json_float(round(float(b.requests.sim_time_s), 9))
+            wall = json_float(round(float(b.wall_latency_s), 6))
+            backend_model = (f'"backend": {enc(getattr(backend, "name", None))[:-1]}, '
+                             f'"model": {enc(getattr(backend, "model", None))[:-1]}, "attempts": ')
+            consts = b.line_consts = (head, t, wall, backend_model, {})
+        head, t, wall, backend_model, discarded_tails = consts  # id(completion) -> a discarded call's tail
         mid = f', "sim_time_s": {t}, "request_step": {b.request_step}, "resolved_step": {step}, '
         mid_applied = (mid + f'"applied_step": {step}, "prompt": ').encode("utf-8")
         mid_discarded = (mid + '"applied_step": null, "prompt": ').encode("utf-8")
-        wall = json_float(round(float(b.wall_latency_s), 6))
-        backend_model = (f'"backend": {enc(getattr(backend, "name", None))[:-1]}, '
-                         f'"model": {enc(getattr(backend, "model", None))[:-1]}, "attempts": ')
         sim_latency = json_float(round(float((step - b.request_step) * self.dt_s), 9))
         callers, prompts, encode_prompt = b.requests.callers, b.requests.prompts, self._edge_prompt_json
         bodies = b.requests.bodies
         caller_json = self._caller_json
-        tails: dict = {}  # (id(completion), discarded) -> its bytes after the hash (b holds the completions)
+        tails: dict = {}  # id(completion) -> an applied call's bytes after the hash (b holds the completions)
         sha_key = b', "prompt_sha256": "'
 
         def answer_tail(c, info, discarded: bool) -> bytes:
@@ -650,25 +700,27 @@ class CognitiveSwarmEnv:
 
         def line(i: int, c, info, out: list, discarded: bool = False) -> None:
             u = callers[i]
-            key = (id(c), discarded)
-            tail = tails.get(key)
+            known = discarded_tails if discarded else tails  # a discarded tail names no step
+            tail = known.get(id(c))
             if tail is None:
-                tail = tails[key] = answer_tail(c, info, discarded)
+                tail = known[id(c)] = answer_tail(c, info, discarded)
             who = caller_json[u] if 0 <= u < len(caller_json) else who_other(u)
             # chunks, not concatenations: the one write joins them (each concatenation copies the line so far)
             if bodies is not None:  # the role line and a plain body: no escaping pass
-                rest, sha = plain_rest(bodies[i]) if b.prompt_parts is None else b.prompt_parts[i]
+                rest, sha = plain_rest(bodies[i]) if b.prompt_parts is None else (b.prompt_parts[0][i],
+                                                                                  b.prompt_parts[1][i])
                 out += (head, who, mid_discarded_p if discarded else mid_applied_p, rest, sha_key, sha, tail)
             else:
                 prompt_json, sha = encode_prompt(prompts[i])
                 out += (head, who, mid_discarded if discarded else mid_applied, prompt_json, sha_key,
                         sha.encode("ascii"), tail)
 
-        line.who, line.plain = who_other, None
+        line.who, line.plain, line.mid_discarded = who_other, None, None
         if bodies is not None:  # the prompt's JSON opens with the role line's: one chunk with the fields before it
             plain_rest, json_role = encode_prompt.plain_body_rest, encode_prompt.json_prefix
             plain_rests = encode_prompt.plain_body_rests
             mid_applied_p, mid_discarded_p = mid_applied + json_role, mid_discarded + json_role
+            line.mid_discarded = mid_discarded_p
             # what an applied call's line is made of (the caller inlines it): see line()
             line.plain = (head, caller_json, len(caller_json), mid_applied_p, plain_rests, sha_key, bodies,
                           answer_tail)

@@ -62,6 +62,8 @@ off) and gives the highest R_T^HAPS (407 against 364 and 334), at a per-UAV comm
 from __future__ import annotations
 
 import re
+from operator import methodcaller
+from typing import Optional
 
 import numpy as np
 
@@ -142,6 +144,12 @@ _EDGE_FAST = re.compile(
 # Possessive runs (13 % faster): each run's class excludes the character after it, so giving
 # characters back could never let the pattern match.
 
+# :data:`_EDGE_FAST` with the examples line as a fourth group, for a batch of bodies (one ``map``
+# of ``match`` and one of ``groups``, no Python step per body): the groups are the answer's key.
+_EDGE_BATCH = re.compile(_EDGE_FAST.pattern.replace(r"\n(?=\[Historical Example)", r"\n(\[Historical Example[^\n]*+)"))
+assert _EDGE_BATCH.groups == 4, "the examples line's group"
+_GROUPS = methodcaller("groups")
+
 
 def table_weights(neighbour: str, link: str, target: str) -> np.ndarray:
     """The edge table above for one descriptor triple."""
@@ -169,6 +177,7 @@ class RuleEdgeBackend(LLMBackend):
         self.cache_size = int(cache_size)
         self._cache: dict[tuple, str] = {}
         self._completions: dict[str, Completion] = {}  # answer text -> one shared (frozen) Completion
+        self._by_descriptors: dict[tuple, Completion] = {}  # _EDGE_BATCH groups -> its Completion
 
     def answer(self, prompt: str) -> str:
         return self._answer(prompt, _EDGE_FAST.match(prompt, _EDGE_FAST_POS) if prompt.startswith(_EDGE_HEAD) else None)
@@ -227,24 +236,46 @@ class RuleEdgeBackend(LLMBackend):
 
     def complete_batch(self, requests) -> list[Completion]:
         """:meth:`complete` of every request; equal answers share one (immutable) ``Completion``."""
-        out, shared = [], self._completions
         prompts = requests.prompts if isinstance(requests, RequestBatch) else [r.prompt for r in requests]
-        bodies = isinstance(prompts, PrefixedTexts) and prompts.prefix == EDGE_ROLE_LINE
-        if bodies:
-            prompts = prompts.bodies  # the same texts, without the role line
-        match, answer, answer_of = _EDGE_FAST.match, self.answer, self._answer
+        if isinstance(prompts, PrefixedTexts) and prompts.prefix == EDGE_ROLE_LINE:
+            out = self._complete_bodies(prompts.bodies)
+            if out is not None:
+                return out
+        out, shared = [], self._completions
         for prompt in prompts:
-            if bodies:  # answer_body, inline (one call less per prompt)
-                m = match(prompt)
-                text = answer_of(prompt, m) if m is not None else answer(EDGE_ROLE_LINE + prompt)
-            else:
-                text = answer(prompt)
+            text = self.answer(prompt)
             c = shared.get(text)
             if c is None:
                 if len(shared) >= self.cache_size:
                     shared.clear()
                 c = shared[text] = Completion(text)
             out.append(c)
+        return out
+
+    def _complete_bodies(self, bodies) -> Optional[list[Completion]]:
+        """The completions of the prompts ``EDGE_ROLE_LINE + body``, by columns: one C-level
+        ``map`` matches every body (:data:`_EDGE_BATCH`), one looks the descriptors up; the
+        Python path (:meth:`_answer`) runs once per distinct (descriptors, examples line).
+        None when a body does not have the built layout (the caller answers call by call)."""
+        matches = list(map(_EDGE_BATCH.match, bodies))
+        if None in matches:  # match objects compare by identity: no Python call per item
+            return None
+        keys = list(map(_GROUPS, matches))  # (target, neighbour or None, link, examples line)
+        by_key = self._by_descriptors
+        out = list(map(by_key.get, keys))
+        for j in [j for j, c in enumerate(out) if c is None]:  # not seen yet
+            c = by_key.get(keys[j])
+            if c is None:
+                if len(by_key) >= self.cache_size:
+                    by_key.clear()
+                text = self._answer(bodies[j], _EDGE_FAST.match(bodies[j]))
+                c = self._completions.get(text)
+                if c is None:
+                    if len(self._completions) >= self.cache_size:
+                        self._completions.clear()
+                    c = self._completions[text] = Completion(text)
+                by_key[keys[j]] = c
+            out[j] = c
         return out
 
 
