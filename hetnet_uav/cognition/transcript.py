@@ -109,7 +109,7 @@ class PromptEncoder:
         (:func:`.prompts.is_plain`: printable ASCII but ``"`` and ``\\``, and newlines), whose
         JSON is itself with ``\\n`` for each newline: no escaping pass."""
         rest, sha = self.plain_body_rest(body)
-        return self._json_prefix + rest, sha.decode("ascii")
+        return self._json_prefix + rest + b'"', sha.decode("ascii")
 
     @property
     def json_prefix(self) -> bytes:
@@ -117,8 +117,9 @@ class PromptEncoder:
         return self._json_prefix
 
     def plain_body_rest(self, body: str) -> tuple[bytes, bytes]:
-        """:meth:`plain_body` in parts: the JSON after :attr:`json_prefix` (closing quote
-        included) and the hex digest as ASCII bytes (a transcript line takes both as chunks)."""
+        """:meth:`plain_body` in parts: the JSON after :attr:`json_prefix` (without the closing
+        quote: the next chunk of a transcript line opens with it) and the hex digest as ASCII
+        bytes (a transcript line takes both as chunks)."""
         rests, shas = self.plain_body_rests((body,))
         return rests[0], shas[0]
 
@@ -130,7 +131,7 @@ class PromptEncoder:
             raw = body.encode("ascii")
             h = sha_copy()
             h.update(raw)
-            rests.append(raw.replace(b"\n", b"\\n") + b'"')
+            rests.append(raw.replace(b"\n", b"\\n"))
             shas.append(hexlify(h.digest()))
         return rests, shas
 
@@ -191,6 +192,9 @@ def _compress_segment(plain: Path) -> Path:
 # so each piece reuses freed heap memory. One join of a tick's ~1 MB took a fresh mapping each time:
 # ~256 page faults, 1.0-1.2 ms at M = 1000 against 0.1 ms for the same join in warm memory.
 _WRITE_CHUNKS = 350
+# The file's buffer [bytes]: the pieces are copied into it and reach the kernel in ~1 MB writes
+# (a system call per ~60 kB piece cost 0.85 ms per tick's MB here, one per MB 0.55 ms).
+_BUFFER_BYTES = 1 << 20
 
 
 class TranscriptWriter:
@@ -219,7 +223,7 @@ class TranscriptWriter:
         self._segments = 0  # rotated segments before the active file
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(self.path, "ab")
+            self._fh = open(self.path, "ab", buffering=_BUFFER_BYTES)
             self._bytes = self._fh.tell()
             done = _segments_by_index(self.path)
             for plain in (q for q in done.values() if not q.name.endswith(".gz")):
@@ -280,7 +284,7 @@ class TranscriptWriter:
         plain = segment_path(self.path, self._segments, compressed=False)
         self.wait_compression()  # one compression at a time
         os.replace(self.path, plain)  # from here on every record is in a segment
-        self._fh = open(self.path, "ab")
+        self._fh = open(self.path, "ab", buffering=_BUFFER_BYTES)
         self._bytes = 0
         self._segments += 1
         if not self.background:

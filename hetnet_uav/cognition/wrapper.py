@@ -680,6 +680,7 @@ class CognitiveSwarmEnv:
         caller_json = self._caller_json
         tails: dict = {}  # id(completion) -> an applied call's bytes after the hash (b holds the completions)
         sha_key = b', "prompt_sha256": "'
+        quote_sha_key = b'"' + sha_key  # after a plain body's rest, which leaves the prompt's string open
 
         def answer_tail(c, info, discarded: bool) -> bytes:
             if discarded:
@@ -709,7 +710,7 @@ class CognitiveSwarmEnv:
             if bodies is not None:  # the role line and a plain body: no escaping pass
                 rest, sha = plain_rest(bodies[i]) if b.prompt_parts is None else (b.prompt_parts[0][i],
                                                                                   b.prompt_parts[1][i])
-                out += (head, who, mid_discarded_p if discarded else mid_applied_p, rest, sha_key, sha, tail)
+                out += (head, who, mid_discarded_p if discarded else mid_applied_p, rest, quote_sha_key, sha, tail)
             else:
                 prompt_json, sha = encode_prompt(prompts[i])
                 out += (head, who, mid_discarded if discarded else mid_applied, prompt_json, sha_key,
@@ -722,7 +723,7 @@ class CognitiveSwarmEnv:
             mid_applied_p, mid_discarded_p = mid_applied + json_role, mid_discarded + json_role
             line.mid_discarded = mid_discarded_p
             # what an applied call's line is made of (the caller inlines it): see line()
-            line.plain = (head, caller_json, len(caller_json), mid_applied_p, plain_rests, sha_key, bodies,
+            line.plain = (head, caller_json, len(caller_json), mid_applied_p, plain_rests, quote_sha_key, bodies,
                           answer_tail)
         return line
 
