@@ -92,7 +92,15 @@ EDGE_TABLE = {  # (neighbour zone, link, target) -> weights; None = any
 }
 
 
-_TABLE_CACHE: dict = {}
+_TABLE_CACHE: dict = {}  # descriptors -> the table's weights
+_TABLE_TEXTS: dict = {}  # descriptors -> the table's answer (no matching example)
+_EXAMPLE_KEYS: dict = {}  # (neighbour, link) -> how a matching example starts
+
+
+def _weights_answer(w) -> str:
+    """Weights ``w`` (3,) normalized to sum 1, as the answer ``[a, b, c]`` (two decimals)."""
+    total = w[0] + w[1] + w[2]
+    return format_weights([round(x / total, 2) for x in w], brackets="[]")
 
 
 def _line_starting(text: str, head: str):
@@ -178,6 +186,7 @@ class RuleEdgeBackend(LLMBackend):
         self._cache: dict[tuple, str] = {}
         self._completions: dict[str, Completion] = {}  # answer text -> one shared (frozen) Completion
         self._by_descriptors: dict[tuple, Completion] = {}  # _EDGE_BATCH groups -> its Completion
+        self._blend_texts: dict[tuple, str] = {}  # (descriptors, sums, count) of the matching examples -> answer
 
     def answer(self, prompt: str) -> str:
         return self._answer(prompt, _EDGE_FAST.match(prompt, _EDGE_FAST_POS) if prompt.startswith(_EDGE_HEAD) else None)
@@ -212,24 +221,44 @@ class RuleEdgeBackend(LLMBackend):
         return text
 
     def _weights_text(self, neighbour: str, link: str, target: str, examples: str) -> str:
-        """The table weights for the descriptors, blended with the matching examples, as ``[a, b, c]``."""
-        w = _TABLE_CACHE.get((neighbour, link, target))
-        if w is None:
-            w = _TABLE_CACHE.setdefault(
-                (neighbour, link, target), tuple(float(x) for x in table_weights(neighbour, link, target))
-            )
+        """The table weights for the descriptors, blended with the matching examples, as ``[a, b, c]``.
+
+        Cached below the answer cache (its misses are new examples lines): the table's text per
+        descriptors, and the blend's text per (descriptors, sums of the matching examples, count)."""
         if self.blend > 0.0:
-            key = f"When Neighbor was {neighbour} and Link was {link}, optimal weights were ("
+            key = _EXAMPLE_KEYS.get((neighbour, link))
+            if key is None:
+                key = _EXAMPLE_KEYS.setdefault(
+                    (neighbour, link), f"When Neighbor was {neighbour} and Link was {link}, optimal weights were ("
+                )
             if key in examples:
                 n, acc = 0, [0.0, 0.0, 0.0]
                 for part in examples.split(key)[1:]:  # each matching example's "(a, b, c)"
                     vals = part[: part.index(")")].split(",")
                     acc = [a + float(v) for a, v in zip(acc, vals)]
                     n += 1
-                b = self.blend
-                w = tuple((1.0 - b) * x + b * a / n for x, a in zip(w, acc))
-        total = w[0] + w[1] + w[2]
-        return format_weights([round(x / total, 2) for x in w], brackets="[]")
+                blend_key = (neighbour, link, target, tuple(acc), n)
+                text = self._blend_texts.get(blend_key)
+                if text is None:
+                    if len(self._blend_texts) >= self.cache_size:
+                        self._blend_texts.clear()
+                    b = self.blend
+                    w = tuple((1.0 - b) * x + b * a / n for x, a in zip(self._table(neighbour, link, target), acc))
+                    text = self._blend_texts[blend_key] = _weights_answer(w)
+                return text
+        text = _TABLE_TEXTS.get((neighbour, link, target))
+        if text is None:
+            text = _TABLE_TEXTS.setdefault((neighbour, link, target), _weights_answer(self._table(neighbour, link, target)))
+        return text
+
+    @staticmethod
+    def _table(neighbour: str, link: str, target: str) -> tuple:
+        w = _TABLE_CACHE.get((neighbour, link, target))
+        if w is None:
+            w = _TABLE_CACHE.setdefault(
+                (neighbour, link, target), tuple(float(x) for x in table_weights(neighbour, link, target))
+            )
+        return w
 
     def complete(self, request: Request) -> Completion:
         return Completion(self.answer(request.prompt))
