@@ -1,5 +1,8 @@
-"""``llm_transcript.jsonl``: one JSON object per LLM call, written and flushed when the
-call's fate in the simulation is decided (applied, failed, dropped, discarded).
+"""``llm_transcript.jsonl``: one JSON object per LLM call, written when the call's fate in
+the simulation is decided (applied, failed, dropped, discarded) and flushed at the end of that
+step; the records of calls discarded on a step with nothing else to decide (flights that ended
+between ticks) are flushed with the next step that has (at most T_LLM later), a checkpoint's
+:meth:`TranscriptWriter.position` or the close, in the order they were written.
 
 Fields: ``session`` (id of the wrapper that wrote it: train and eval append to one file),
 ``reset`` (env resets of that wrapper before the call), ``tier`` (edge | haps), ``caller``

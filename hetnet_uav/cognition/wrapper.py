@@ -253,7 +253,8 @@ class CognitiveSwarmEnv:
         elif self._discards_only(step):  # flights ended with calls outstanding, nothing else due
             for br in self.edge_sched.resolve_batches(step):
                 self._apply_edge_batch(br)
-            self._flush_transcript()
+            # not flushed here (a system call for ~3 records): they reach the file with the next
+            # tick's or answer's records, a checkpoint's position() or close(), in the same order
             info.update(self._quiet_extra)  # what _ticks would return here: no call, tick or failure
         else:
             info.update(self._ticks(step, ended))
