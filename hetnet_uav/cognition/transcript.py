@@ -51,7 +51,7 @@ import threading
 from binascii import hexlify
 from json.encoder import encode_basestring
 from pathlib import Path
-from typing import Iterator, Optional, Sequence
+from typing import Callable, Iterator, Optional, Sequence
 
 TRANSCRIPT_NAME = "llm_transcript.jsonl"
 #: default rotation size of the active file [bytes] (``cognition.transcript_segment_mb``)
@@ -224,6 +224,7 @@ class TranscriptWriter:
         self._fh = None
         self._bytes = 0  # length of the active file [bytes]
         self._segments = 0  # rotated segments before the active file
+        self._deferred: list = []  # makers of deferred lines, oldest first (defer_lines)
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._fh = open(self.path, "ab", buffering=_BUFFER_BYTES)
@@ -240,6 +241,8 @@ class TranscriptWriter:
 
     def write(self, record: dict, flush: bool = True) -> None:
         rec = record if self.fast else {k: _clean(v) for k, v in record.items()}
+        if self._deferred:
+            self._write_deferred()
         if self._fh is not None:
             line = json_line(rec).encode("utf-8")
             self._fh.write(line)
@@ -256,6 +259,29 @@ class TranscriptWriter:
         concatenation is each record's :func:`json_line` as UTF-8, newline included; needed when
         :attr:`has_file`) and ``records`` the dicts (needed when ``keep``). No clean-up pass (as ``fast``)."""
         n = count if count is not None else len(records if records is not None else lines)  # one chunk a line
+        if self._deferred:
+            self._write_deferred()
+        self._append(lines)
+        if self.keep:
+            self.records.extend(records)
+        self.count += n
+
+    def defer_lines(self, make_lines: Callable[[], Sequence[bytes]], count: int) -> None:
+        """:meth:`write_lines` of ``count`` records whose lines ``make_lines()`` makes when anything
+        else is written, or at :meth:`flush`, :meth:`position` or :meth:`close` (in the order
+        deferred, before what comes after). File-only writers (``keep`` off); counted now."""
+        if self.keep or self._fh is None:
+            raise ValueError("defer_lines is for a writer with a file that keeps no records in memory")
+        self._deferred.append(make_lines)
+        self.count += int(count)
+
+    def _write_deferred(self) -> None:
+        pending, self._deferred = self._deferred, []
+        for make_lines in pending:
+            self._append(make_lines())
+
+    def _append(self, lines: Optional[Sequence[bytes]]) -> None:
+        """The chunks ``lines`` to the active file (not flushed)."""
         if self._fh is not None:
             step = _WRITE_CHUNKS
             if len(lines) <= step:
@@ -267,14 +293,13 @@ class TranscriptWriter:
                 for k in range(0, len(lines), step):
                     total += write(b"".join(lines[k:k + step]))
                 self._bytes += total
-        if self.keep:
-            self.records.extend(records)
-        self.count += n
 
     def flush(self) -> None:
         """Flush, and rotate the active file when it has reached ``segment_bytes`` (whole records only)."""
         if self._fh is None:
             return
+        if self._deferred:
+            self._write_deferred()
         self._fh.flush()
         if self.segment_bytes and self._bytes >= self.segment_bytes:
             self.rotate()
@@ -321,6 +346,8 @@ class TranscriptWriter:
 
     def close(self) -> None:
         if self._fh is not None:
+            if self._deferred:
+                self._write_deferred()
             self._fh.close()
             self._fh = None
         self.wait_compression()

@@ -198,6 +198,7 @@ class CognitiveSwarmEnv:
             self.env.reset(seed=seed, options=options) if options is not None else self.env.reset(seed=seed)
         )
         t0 = time.perf_counter()
+        self.transcript.flush()  # deferred lines name the reset they belong to: made before it changes
         for sched in (self.edge_sched, self.haps_sched):
             if sched is not None:
                 for r in sched.drain(0):
@@ -252,7 +253,7 @@ class CognitiveSwarmEnv:
             info.update(self._quiet_extra)
         elif self._discards_only(step):  # flights ended with calls outstanding, nothing else due
             for br in self.edge_sched.resolve_batches(step):
-                self._apply_edge_batch(br)
+                self._discard_batch(br)
             # not flushed here (a system call for ~3 records): they reach the file with the next
             # tick's or answer's records, a checkpoint's position() or close(), in the same order
             info.update(self._quiet_extra)  # what _ticks would return here: no call, tick or failure
@@ -501,6 +502,25 @@ class CognitiveSwarmEnv:
                 self._answer_json.clear()
             self._answer_json[text] = info
         return info
+
+    def _discard_batch(self, br: BatchResolution) -> None:
+        """:meth:`_apply_edge_batch` for calls of one batch that are all discarded (flights ended
+        between ticks). To a file-only transcript their lines are deferred: made with the next
+        write (or flush), where the code and the batch are warm, instead of on a step of their own."""
+        if not (self.transcript.has_file and not self.transcript.keep and br.pos.size):
+            self._apply_edge_batch(br)
+            return
+        self.totals["discarded"] += int(br.pos.size)
+        self.transcript.defer_lines(lambda: self._discarded_lines(br), int(br.pos.size))
+
+    def _discarded_lines(self, br: BatchResolution) -> list:
+        """The transcript lines (chunks) of the discarded calls ``br``."""
+        b, lines = br.batch, []
+        line_of = self._batch_line_maker(b, br.step)
+        comps = b.completions
+        for i in br.pos.tolist():
+            line_of(i, comps[i], None, lines, True)
+        return lines
 
     def _apply_edge_batch(self, br: BatchResolution) -> None:
         """:meth:`_apply_edge` for the calls of one batch decided at ``br.step``: the same counters,
