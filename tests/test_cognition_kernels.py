@@ -152,3 +152,70 @@ def test_compiled_example_codes_equal_numpy(bad):
         assert (compiled[~found] == -1).all() and (compiled[found] >= 0).all()
     else:
         assert compiled is None and reference is None
+
+
+@needs_numba
+def test_compiled_stale_hits_equal_a_binary_search_by_hand():
+    """stale_hits: each id found open and not yet stale is marked once, positions ascending;
+    absent ids (below, between, past the callers) and closed or stale calls are skipped."""
+    from hetnet_uav.cognition.kernels import stale_hits_kernel
+
+    callers = np.array([2, 3, 7, 11, 12, 40], dtype=np.int64)
+    open_ = np.array([True, True, False, True, True, True])
+    stale = np.array([False, False, False, True, False, False])
+    ids = np.array([-1, 0, 2, 7, 8, 11, 12, 41], dtype=np.int64)
+    out = np.empty(ids.size, dtype=np.int64)
+    n = stale_hits_kernel(callers, open_, stale, ids, out)
+    # by hand: 2 -> position 0 (open); 7 closed; 11 already stale; 12 -> position 4
+    assert out[:n].tolist() == [0, 4]
+    assert stale.tolist() == [True, False, False, True, True, False]
+    assert stale_hits_kernel(callers, open_, stale, ids, out) == 0  # marked once
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        callers = np.unique(rng.integers(0, 60, 25))
+        open_, stale = rng.random(callers.size) < 0.8, rng.random(callers.size) < 0.2
+        ids = np.unique(rng.integers(-3, 65, 12))
+        pos = {c: i for i, c in enumerate(callers.tolist())}
+        want = [pos[c] for c in ids.tolist() if c in pos and open_[pos[c]] and not stale[pos[c]]]
+        want_stale = stale.copy()
+        want_stale[want] = True
+        out = np.empty(ids.size, dtype=np.int64)
+        n = stale_hits_kernel(callers, open_, stale, ids, out)
+        assert out[:n].tolist() == want and np.array_equal(stale, want_stale)
+
+
+@needs_numba
+def test_compiled_end_of_flights_equals_the_numpy_path(tmp_path, monkeypatch):
+    """The wrapper's end-of-flight bookkeeping in one compiled call (memory close with the
+    interval's mean α, counters zeroed) leaves the memory, the counters and α as the numpy path."""
+    import hetnet_uav.cognition.wrapper as W
+    from hetnet_uav.config import compose
+    from hetnet_uav.env.core import SwarmEnv
+
+    def run(name):
+        cfg = compose(["method=hier_llm", "scenario.num_uavs=40", "scenario.t_max_s=1.3", "seed=2"])
+        env = SwarmEnv(cfg)
+        w = W.CognitiveSwarmEnv(env, cfg, tmp_path / name)
+        w.reset(seed=2)
+        rng = np.random.default_rng(2)
+        ended, eps = 0, []
+        for _ in range(90):
+            _, _, term, trunc, info = w.step(env.join_action(rng.integers(0, env.num_primitives, size=40), env.serving))
+            ended += int(np.count_nonzero(term | trunc))
+            eps += [{k: v for k, v in e.items() if k.startswith("llm_")} for e in info.get("episodes", ())]
+        mem = w.edge.memory
+        state = {f: getattr(mem, f).copy() for f in ("weights", "outcome", "success", "valid", "usable", "_open_slot")}
+        state.update({f: getattr(w, f).copy() for f in ("flight_calls", "flight_failures", "flight_latency_sum_s",
+                                                         "flight_latency_n", "_int_reward", "_int_alpha",
+                                                         "_int_start", "_have_interval")})
+        w.close()
+        return ended, eps, state, np.array(env.weights)
+
+    ended, eps, state, alpha = run("compiled")
+    monkeypatch.setattr(W, "flights_end_kernel", None)
+    ended_ref, eps_ref, state_ref, alpha_ref = run("numpy")
+    assert ended == ended_ref > 20 and eps == eps_ref and len(eps) > 20
+    np.testing.assert_array_equal(alpha, alpha_ref)
+    for k in state:
+        assert np.array_equal(state[k], state_ref[k], equal_nan=True), k
+    assert state["valid"].any()

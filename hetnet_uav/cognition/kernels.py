@@ -139,3 +139,62 @@ def _example_codes(idx, slots, found, weights, neighbour_zone, link_state, codes
 
 
 example_codes_kernel = njit(cache=True)(_example_codes) if njit is not None else None
+
+
+def _flights_end(idx, step, crashed, rho_thresh, int_reward, int_alpha, int_start, alpha_now, close_memory,
+                 open_slot, b_weights, b_outcome, b_success, b_valid, b_usable,
+                 calls, failures, latency_sum_s, latency_n, have_interval):  # pragma: no cover
+    """The wrapper's bookkeeping when the flights of slots ``idx`` (unique) end at ``step``: with
+    ``close_memory``, ``FewShotMemory.close`` of each slot's open experience with its interval
+    reward and time-averaged α (``int_alpha / (step - int_start)``, the α in force ``alpha_now``
+    when nothing accumulated), then the slot's interval sums and flight counters zeroed and its
+    interval restarted at ``step`` (mirrors ``CognitiveSwarmEnv._end_flights``)."""
+    for r in range(idx.shape[0]):
+        u = idx[r]
+        if close_memory:
+            s = open_slot[u]
+            if s >= 0:
+                n = step - int_start[u]
+                out = int_reward[u]
+                b_outcome[u, s] = out
+                for d in range(3):
+                    b_weights[u, s, d] = int_alpha[u, d] / n if n > 0 else alpha_now[u, d]
+                ok = (not crashed[r]) and out >= rho_thresh
+                b_success[u, s] = b_usable[u, s] = ok
+                b_valid[u, s] = True
+                open_slot[u] = -1
+        calls[u] = 0
+        failures[u] = 0
+        latency_sum_s[u] = 0.0
+        latency_n[u] = 0
+        int_reward[u] = 0.0
+        for d in range(3):
+            int_alpha[u, d] = 0.0
+        have_interval[u] = False
+        int_start[u] = step
+
+
+flights_end_kernel = njit(cache=True)(_flights_end) if njit is not None else None
+
+
+def _stale_hits(callers, open_, stale, ids, out):  # pragma: no cover
+    """``CallScheduler.discard`` for one batch whose ``callers`` ascend strictly: each of ``ids``
+    (ascending) found open and not yet stale is marked stale and its position written to
+    ``out``; returns how many (``out[:n]`` ascends)."""
+    n, lo, m = 0, 0, callers.shape[0]
+    for c in ids:
+        hi = m
+        while lo < hi:  # the first position with callers >= c (ids ascend: search from the last)
+            mid = (lo + hi) // 2
+            if callers[mid] < c:
+                lo = mid + 1
+            else:
+                hi = mid
+        if lo < m and callers[lo] == c and open_[lo] and not stale[lo]:
+            stale[lo] = True
+            out[n] = lo
+            n += 1
+    return n
+
+
+stale_hits_kernel = njit(cache=True)(_stale_hits) if njit is not None else None

@@ -55,6 +55,7 @@ import numpy as np
 
 from .backends.base import Completion, LLMBackend, Request, RequestBatch
 from .backends.replay import ReplayMissError
+from .kernels import stale_hits_kernel
 
 STEP_TOLERANCE = 1e-9
 
@@ -441,7 +442,10 @@ class CallScheduler:
                     t.stale = True
                     self._flagged = True
         for b in self.batches:
-            if b.callers_sorted:  # the edge ticks' callers ascend (np.flatnonzero): binary search
+            if b.callers_sorted and stale_hits_kernel is not None:  # one compiled binary search (below)
+                out = np.empty(ids.size, dtype=np.int64)
+                hit = out[:stale_hits_kernel(b.callers, b.open, b.stale, ids, out)]
+            elif b.callers_sorted:  # the edge ticks' callers ascend (np.flatnonzero): binary search
                 hit = np.minimum(np.searchsorted(b.callers, ids), b.callers.size - 1)
                 hit = hit[(b.callers[hit] == ids) & b.open[hit] & ~b.stale[hit]]  # ascending
             else:
@@ -450,7 +454,7 @@ class CallScheduler:
                     mask |= b.callers == c
                 hit = np.flatnonzero(mask & b.open & ~b.stale)
             if hit.size:
-                b.stale[hit] = True
+                b.stale[hit] = True  # (the kernel marked them already)
                 b.stale_new.append(hit)
                 self._batch_flagged = True
 

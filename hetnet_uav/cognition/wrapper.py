@@ -37,6 +37,7 @@ from .backends import make_backend
 from .backends.base import Request, RequestBatch
 from .edge_agent import EdgeAgents
 from .haps_controller import HapsController
+from .kernels import flights_end_kernel
 from .prompts import DIRECTIVES, EDGE_ROLE_LINE
 from .scheduler import (
     BackgroundLoop,
@@ -267,8 +268,6 @@ class CognitiveSwarmEnv:
     # ------------------------------------------------------------------ internals
     def _end_flights(self, idx: np.ndarray, episodes, crashed: np.ndarray, step: int) -> None:
         """Flights of slots ``idx`` ended at ``step`` (``crashed``: terminated, not truncated)."""
-        if self.edge_on:
-            self.edge.close_interval(idx, self._int_reward[idx], crashed, self._mean_alpha(idx, step))
         for ep in episodes:
             u = int(ep["uav"])
             ep["llm_calls"] = int(self.flight_calls[u])
@@ -277,6 +276,19 @@ class CognitiveSwarmEnv:
             ep["llm_mean_latency_s"] = float(self.flight_latency_sum_s[u] / n) if n else None
         if self.edge_sched is not None:
             self.edge_sched.discard(idx)
+        mem = self.edge.memory
+        if flights_end_kernel is not None and (mem.use_numba or not self.edge_on):
+            # one compiled call for the lines below (the first work after the env step: cold caches)
+            flights_end_kernel(
+                np.asarray(idx, dtype=np.int64), int(step), np.asarray(crashed, dtype=bool),
+                float(self.edge.rho_thresh), self._int_reward, self._int_alpha, self._int_start,
+                np.asarray(self.env.weights, dtype=float), bool(self.edge_on), mem._open_slot, mem.weights,
+                mem.outcome, mem.success, mem.valid, mem.usable, self.flight_calls, self.flight_failures,
+                self.flight_latency_sum_s, self.flight_latency_n, self._have_interval,
+            )
+            return
+        if self.edge_on:
+            self.edge.close_interval(idx, self._int_reward[idx], crashed, self._mean_alpha(idx, step))
         for arr in (
             self.flight_calls,
             self.flight_failures,
