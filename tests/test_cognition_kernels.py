@@ -200,14 +200,16 @@ def test_compiled_end_of_flights_equals_the_numpy_path(tmp_path, monkeypatch):
         rng = np.random.default_rng(2)
         ended, eps = 0, []
         for _ in range(90):
-            _, _, term, trunc, info = w.step(env.join_action(rng.integers(0, env.num_primitives, size=40), env.serving))
+            action = env.join_action(rng.integers(0, env.num_primitives, size=40), env.serving)
+            _, _, term, trunc, info = w.step(action)
             ended += int(np.count_nonzero(term | trunc))
             eps += [{k: v for k, v in e.items() if k.startswith("llm_")} for e in info.get("episodes", ())]
         mem = w.edge.memory
-        state = {f: getattr(mem, f).copy() for f in ("weights", "outcome", "success", "valid", "usable", "_open_slot")}
-        state.update({f: getattr(w, f).copy() for f in ("flight_calls", "flight_failures", "flight_latency_sum_s",
-                                                         "flight_latency_n", "_int_reward", "_int_alpha",
-                                                         "_int_start", "_have_interval")})
+        mem_fields = ("weights", "outcome", "success", "valid", "usable", "_open_slot")
+        wrapper_fields = ("flight_calls", "flight_failures", "flight_latency_sum_s", "flight_latency_n",
+                          "_int_reward", "_int_alpha", "_int_start", "_have_interval")
+        state = {f: getattr(mem, f).copy() for f in mem_fields}
+        state.update({f: getattr(w, f).copy() for f in wrapper_fields})
         w.close()
         return ended, eps, state, np.array(env.weights)
 

@@ -449,7 +449,8 @@ class CallScheduler:
                 hit = np.minimum(np.searchsorted(b.callers, ids), b.callers.size - 1)
                 hit = hit[(b.callers[hit] == ids) & b.open[hit] & ~b.stale[hit]]  # ascending
             else:
-                mask = np.zeros(b.callers.shape, dtype=bool)  # a few flights end per step: one comparison each
+                # a few flights end per step: one comparison each
+                mask = np.zeros(b.callers.shape, dtype=bool)
                 for c in ids.tolist():
                     mask |= b.callers == c
                 hit = np.flatnonzero(mask & b.open & ~b.stale)

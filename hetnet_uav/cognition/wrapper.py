@@ -27,8 +27,8 @@ import logging
 import math
 import time
 import uuid
-from pathlib import Path
 from itertools import chain, repeat
+from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
@@ -638,7 +638,7 @@ class CognitiveSwarmEnv:
             rests_sel, shas_sel = list(map(rests.__getitem__, pos)), list(map(shas.__getitem__, pos))
             callers = list(map(b.requests.callers.__getitem__, pos))
         ids = list(map(id, cs))
-        by_completion: dict = {}  # id(completion) -> _known(...) + (its line's tail,)
+        by_completion: dict = {}  # id(completion) -> _known(...)
         ok_w: list = []
         row_of: dict = {}
         tail_of: dict = {}
@@ -655,7 +655,9 @@ class CognitiveSwarmEnv:
                 mids[j] = line_of.mid_discarded
                 c = cs[j]
                 t = discarded_tail.get(id(c))
-                tails[j] = t if t is not None else discarded_tail.setdefault(id(c), answer_tail(c, None, True))
+                if t is None:
+                    t = discarded_tail[id(c)] = answer_tail(c, None, True)
+                tails[j] = t
         if n and b.callers.min() >= 0 and b.callers.max() < n_who:  # all in the per-UAV table
             whos = list(map(who.__getitem__, callers))
         else:
@@ -743,7 +745,8 @@ class CognitiveSwarmEnv:
             if bodies is not None:  # the role line and a plain body: no escaping pass
                 rest, sha = plain_rest(bodies[i]) if b.prompt_parts is None else (b.prompt_parts[0][i],
                                                                                   b.prompt_parts[1][i])
-                out += (head, who, mid_discarded_p if discarded else mid_applied_p, rest, quote_sha_key, sha, tail)
+                mid_p = mid_discarded_p if discarded else mid_applied_p
+                out += (head, who, mid_p, rest, quote_sha_key, sha, tail)
             else:
                 prompt_json, sha = encode_prompt(prompts[i])
                 out += (head, who, mid_discarded if discarded else mid_applied, prompt_json, sha_key,
@@ -756,8 +759,8 @@ class CognitiveSwarmEnv:
             mid_applied_p, mid_discarded_p = mid_applied + json_role, mid_discarded + json_role
             line.mid_discarded = mid_discarded_p
             # what an applied call's line is made of (the caller inlines it): see line()
-            line.plain = (head, caller_json, len(caller_json), mid_applied_p, plain_rests, quote_sha_key, bodies,
-                          answer_tail)
+            line.plain = (head, caller_json, len(caller_json), mid_applied_p, plain_rests, quote_sha_key,
+                          bodies, answer_tail)
         return line
 
     def _warn_failure(self, tier: str, r: Resolution, outcome: str) -> None:

@@ -154,7 +154,9 @@ _EDGE_FAST = re.compile(
 
 # :data:`_EDGE_FAST` with the examples line as a fourth group, for a batch of bodies (one ``map``
 # of ``match`` and one of ``groups``, no Python step per body): the groups are the answer's key.
-_EDGE_BATCH = re.compile(_EDGE_FAST.pattern.replace(r"\n(?=\[Historical Example)", r"\n(\[Historical Example[^\n]*+)"))
+_EDGE_BATCH = re.compile(
+    _EDGE_FAST.pattern.replace(r"\n(?=\[Historical Example)", r"\n(\[Historical Example[^\n]*+)")
+)
 assert _EDGE_BATCH.groups == 4, "the examples line's group"
 _GROUPS = methodcaller("groups")
 
@@ -186,7 +188,8 @@ class RuleEdgeBackend(LLMBackend):
         self._cache: dict[tuple, str] = {}
         self._completions: dict[str, Completion] = {}  # answer text -> one shared (frozen) Completion
         self._by_descriptors: dict[tuple, Completion] = {}  # _EDGE_BATCH groups -> its Completion
-        self._blend_texts: dict[tuple, str] = {}  # (descriptors, sums, count) of the matching examples -> answer
+        # (descriptors, sums, count) of the matching examples -> answer
+        self._blend_texts: dict[tuple, str] = {}
 
     def answer(self, prompt: str) -> str:
         return self._answer(prompt, _EDGE_FAST.match(prompt, _EDGE_FAST_POS) if prompt.startswith(_EDGE_HEAD) else None)
@@ -229,7 +232,8 @@ class RuleEdgeBackend(LLMBackend):
             key = _EXAMPLE_KEYS.get((neighbour, link))
             if key is None:
                 key = _EXAMPLE_KEYS.setdefault(
-                    (neighbour, link), f"When Neighbor was {neighbour} and Link was {link}, optimal weights were ("
+                    (neighbour, link),
+                    f"When Neighbor was {neighbour} and Link was {link}, optimal weights were (",
                 )
             if key in examples:
                 n, acc = 0, [0.0, 0.0, 0.0]
@@ -243,12 +247,15 @@ class RuleEdgeBackend(LLMBackend):
                     if len(self._blend_texts) >= self.cache_size:
                         self._blend_texts.clear()
                     b = self.blend
-                    w = tuple((1.0 - b) * x + b * a / n for x, a in zip(self._table(neighbour, link, target), acc))
+                    table = self._table(neighbour, link, target)
+                    w = tuple((1.0 - b) * x + b * a / n for x, a in zip(table, acc))
                     text = self._blend_texts[blend_key] = _weights_answer(w)
                 return text
         text = _TABLE_TEXTS.get((neighbour, link, target))
         if text is None:
-            text = _TABLE_TEXTS.setdefault((neighbour, link, target), _weights_answer(self._table(neighbour, link, target)))
+            text = _TABLE_TEXTS.setdefault(
+                (neighbour, link, target), _weights_answer(self._table(neighbour, link, target))
+            )
         return text
 
     @staticmethod
