@@ -305,6 +305,12 @@ def test_rule_fast_match_answers_as_the_general_path(prompt, blend):
     assert list(texts) == [prompt, EDGE_ROLE + "\njunk", EDGE_ROLE + "\n"] and texts[1:] == list(texts)[1:]
     batch = RuleEdgeBackend(example_blend=blend).complete_batch(RequestBatch("edge", [0, 1, 2], texts, 0.0))
     assert [c.text for c in batch] == [backend.answer(t) for t in texts]
+    # every body of the layout (the column path) and the same body again (its cached answer)
+    texts = PrefixedTexts(EDGE_ROLE + "\n", [body, body])
+    fresh = RuleEdgeBackend(example_blend=blend)
+    for _ in range(2):
+        batch = fresh.complete_batch(RequestBatch("edge", [0, 1], texts, 0.0))
+        assert [c.text for c in batch] == [backend.answer(prompt)] * 2
 
 
 def test_parse_cache_is_bounded_and_read_only(monkeypatch):

@@ -293,10 +293,10 @@ class RuleEdgeBackend(LLMBackend):
         ``map`` matches every body (:data:`_EDGE_BATCH`), one looks the descriptors up; the
         Python path (:meth:`_answer`) runs once per distinct (descriptors, examples line).
         None when a body does not have the built layout (the caller answers call by call)."""
-        matches = list(map(_EDGE_BATCH.match, bodies))
-        if None in matches:  # match objects compare by identity: no Python call per item
+        try:  # (target, neighbour or None, link, examples line); each match object freed at once
+            keys = list(map(_GROUPS, map(_EDGE_BATCH.match, bodies)))
+        except AttributeError:  # a body without the layout: no match, None.groups
             return None
-        keys = list(map(_GROUPS, matches))  # (target, neighbour or None, link, examples line)
         by_key = self._by_descriptors
         out = list(map(by_key.get, keys))
         for j in [j for j, c in enumerate(out) if c is None]:  # not seen yet
