@@ -277,16 +277,16 @@ class RuleEdgeBackend(LLMBackend):
             out = self._complete_bodies(prompts.bodies)
             if out is not None:
                 return out
-        out, shared = [], self._completions
-        for prompt in prompts:
-            text = self.answer(prompt)
-            c = shared.get(text)
-            if c is None:
-                if len(shared) >= self.cache_size:
-                    shared.clear()
-                c = shared[text] = Completion(text)
-            out.append(c)
-        return out
+        return [self._completion(self.answer(prompt)) for prompt in prompts]
+
+    def _completion(self, text: str) -> Completion:
+        """The one shared (frozen) ``Completion`` of answer ``text`` (bounded cache)."""
+        c = self._completions.get(text)
+        if c is None:
+            if len(self._completions) >= self.cache_size:
+                self._completions.clear()
+            c = self._completions[text] = Completion(text)
+        return c
 
     def _complete_bodies(self, bodies) -> Optional[list[Completion]]:
         """The completions of the prompts ``EDGE_ROLE_LINE + body``, by columns: one C-level
@@ -304,13 +304,7 @@ class RuleEdgeBackend(LLMBackend):
             if c is None:
                 if len(by_key) >= self.cache_size:
                     by_key.clear()
-                text = self._answer(bodies[j], _EDGE_FAST.match(bodies[j]))
-                c = self._completions.get(text)
-                if c is None:
-                    if len(self._completions) >= self.cache_size:
-                        self._completions.clear()
-                    c = self._completions[text] = Completion(text)
-                by_key[keys[j]] = c
+                c = by_key[keys[j]] = self._completion(self._answer(bodies[j], _EDGE_FAST.match(bodies[j])))
             out[j] = c
         return out
 
