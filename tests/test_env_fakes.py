@@ -39,6 +39,7 @@ class KinematicSwarm:
         self.primitive_names = list(PRIMITIVES)
         self.num_primitives = len(PRIMITIVES)
         self._dirs = np.array(list(PRIMITIVES.values()), float)
+        self.primitive_velocity_mps = speed_mps * self._dirs
         self.a_mot_of_primitive = np.zeros((self.num_primitives, 4))
         self.a_mot_of_primitive[1:] = 0.5
         self.seed = seed

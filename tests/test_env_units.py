@@ -81,7 +81,8 @@ def test_observation_features_hand_computed(cfg, use_numba):
     from omegaconf import OmegaConf
 
     oc = OmegaConf.merge(cfg.env.observation, {"use_numba": use_numba, "node_rates": True,
-                                               "target_boundary": False})  # K 4, range 50 m, ...
+                                               "target_boundary": False, "neighbour_approach": False,
+                                               "primitive_clearance": False})  # K 4, range 50 m, ...
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3)
     b.set_rate_model(20e6, haps_index=2, haps_capacity_bps=100e6)
     x = _inputs()
@@ -164,7 +165,8 @@ def test_observation_groups_switch_and_clip(cfg, use_numba):
     from omegaconf import OmegaConf
 
     oc = OmegaConf.merge(cfg.env.observation, {"neighbours": False, "node_measurements": False, "clip": 1.0,
-                                               "use_numba": use_numba, "node_rates": True, "target_boundary": False})
+                                               "use_numba": use_numba, "node_rates": True, "target_boundary": False,
+                                               "neighbour_approach": False})
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3)
     b.set_rate_model(20e6, haps_index=2, haps_capacity_bps=100e6)
     assert b.obs_dim == 6 + 4 + 4 + 3 + 3 + 3 + 3 + 3
@@ -185,8 +187,10 @@ def test_compiled_observation_equals_numpy(cfg, m, k, attitude):
     from omegaconf import OmegaConf
 
     oc = OmegaConf.merge(cfg.env.observation, {"num_neighbours": k, "attitude": attitude, "node_rates": True,
-                                                "target_boundary": True})
-    b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 5)
+                                                "target_boundary": True, "neighbour_approach": True,
+                                                "primitive_clearance": True})
+    prims = [[0, 0, 0], [12, 0, 0], [-12, 0, 0], [0, 12, 0], [0, -12, 0], [0, 0, 4], [0, 0, -4]]
+    b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 5, primitive_velocity_mps=prims)
     b.set_rate_model(20e6, haps_index=4, haps_capacity_bps=100e6)
     rng = np.random.default_rng(m)
     q = rng.normal(size=(m, 4))

@@ -96,8 +96,3 @@ def test_motion_features_need_the_factored_ddqn_head_and_the_group_on():
         compose(OV + ["method=ddqn", "learner.motion_features=[serving_node]"])
 
 
-def test_envelope_under_method_ddqn_says_how_to_drop_the_motion_branch():
-    from hetnet_uav.config.validate import ConfigError
-
-    with pytest.raises(ConfigError, match="use method=envelope"):
-        compose(["learner=envelope"])

@@ -15,11 +15,12 @@ from hetnet_uav.learn.reference import make_reference_policy
 from hetnet_uav.learn.reference_bench import summarize
 
 CRUISE_MPS = 12.0  # physics.controller.cruise_speed_mps
+SHIELD_ON = ["learner.shield.enabled=true"]  # our extension: off in the paper's setting
 
 
 def _head_on(gap_m: float = 20.0, lateral_m: float = 0.0):
     """Two UAVs on the corridor axis flying at each other at cruise speed, targets behind each other."""
-    cfg = compose(["scenario.num_uavs=2", "scenario.num_tbs=0"])
+    cfg = compose(SHIELD_ON + ["scenario.num_uavs=2", "scenario.num_tbs=0"])
     env = SwarmEnv(cfg)
     env.reset(seed=3)
     y, z = 500.0, 120.0
@@ -69,7 +70,7 @@ def test_safe_requests_pass_unchanged():
 
 
 def test_bounds_keep_a_uav_below_the_ceiling():
-    cfg = compose(["scenario.num_uavs=1", "scenario.num_tbs=0"])
+    cfg = compose(SHIELD_ON + ["scenario.num_uavs=1", "scenario.num_tbs=0"])
     env = SwarmEnv(cfg)
     env.reset(seed=1)
     top_m = float(cfg.scenario.airspace_size_m[2])
@@ -84,7 +85,7 @@ def test_shield_removes_the_naive_controllers_collisions():
     """The go-to-target controller without separation collides on >= 10 % of flights in the
     congested corridor (M = 20, test_reference_policies); behind the shield it does not, and it
     still reaches its targets."""
-    cfg = compose(["method=scripted", "method.avoid_neighbours=false", "scenario.num_uavs=20"])
+    cfg = compose(SHIELD_ON + ["method=scripted", "method.avoid_neighbours=false", "scenario.num_uavs=20"])
     rows_naive, rows_shield = [], []
     for seed in (1000, 1001):
         env = SwarmEnv(cfg)
@@ -100,8 +101,10 @@ def test_shield_removes_the_naive_controllers_collisions():
     assert shielded["reached"] >= 0.85, shielded
 
 
+# the shield is our extension, off in the paper's setting: these tests switch it on
 OV = ["scenario.num_uavs=6", "scenario.num_tbs=1", "scenario.t_max_s=4", "learner.learning_starts=400",
-      "learner.batch_size=32", "learner.net_arch=[32,32]", "learner.buffer_size=2000", "train.tensorboard=false"]
+      "learner.batch_size=32", "learner.net_arch=[32,32]", "learner.buffer_size=2000", "train.tensorboard=false",
+      "learner.shield.enabled=true"]
 
 
 @pytest.mark.parametrize("method", ["ddqn", "envelope"])
@@ -130,6 +133,8 @@ def test_shield_can_be_switched_off():
     cfg = compose(OV + ["learner.shield.enabled=false"])
     model = make_learner(cfg, SwarmVecEnv(SwarmEnv(cfg)))
     assert model.shield is None
+    default = compose(OV[:-1])  # the paper's setting: no shield
+    assert make_learner(default, SwarmVecEnv(SwarmEnv(default))).shield is None
 
 
 def test_bootstrap_picks_only_actions_the_shield_allows():
@@ -171,7 +176,7 @@ def test_tensor_form_of_the_allowed_actions_equals_numpy():
     observations of a crowded corridor (many neighbours in range) and on the head-on pair."""
     import torch as th
 
-    cfg = compose(["scenario.num_uavs=200"])
+    cfg = compose(SHIELD_ON + ["scenario.num_uavs=200"])
     env = SwarmEnv(cfg)
     env.reset(seed=1)
     rng = np.random.default_rng(0)

@@ -10,16 +10,22 @@ observation:
   rates_scale_rps: 10.0
   clip: 5.0
   target_near_scale_m: 20.0 # target_near features: relative target position / 20 m (clipped), the approach
-  target_boundary: false    # + (distance - target radius) / 2 m, clipped to +-1: the target sphere's edge as a sign change (docs/modeling/learn.md); method=ddqn turns it on for its motion branch
+  target_boundary: true     # + (distance - target radius) / 2 m, clipped to +-1: the target sphere's edge as a sign change (docs/modeling/learn.md); every learner's observation, DDQN's motion branch
   target_boundary_scale_m: 2.0
   node_rates: false         # + the A3 rate estimate per node (B/n' log2(1+SINR), HAPS capped); no gain measured (docs/modeling/learn.md)
+  neighbour_approach: true  # + per neighbour: predicted miss distance / range, time of closest approach / T_h (env/approach.py)
+  primitive_clearance: true # + per motion primitive: predicted closest approach to a neighbour / (3 d_safe); DDQN's motion branch
+  clearance_factor: 3.0     # primitive_clearance saturates at 3 d_safe (the Warning zone's reach)
+  approach_horizon_s: 2.0   # T_h: the sensing range over a head-on closing speed (50 m / 24 m/s)
   use_numba: true           # compiled observation kernel (numpy path: false)
 reward:
   energy_penalty: 0.1        # lambda, energy penalty coefficient
   distance_scale_m: 100.0    # d_scale; 1.0 is the paper-literal exp(-||x - x_target||)
   crash_penalty: -100.0      # rho_crash, collision crash penalty
-  proximity_penalty: -10.0   # safety objective: -10 x (1 - d_nn / (3 d_safe))+ per step in the Warning zone
-  proximity_range_factor: 3.0  # Warning zone d_safe <= d <= 3 d_safe (Sec. V)
+  proximity_penalty: -30.0   # safety objective, our shaping (not Table I): -30 x danger in [0, 1] per step (docs/modeling/env.md)
+  proximity_range_factor: 3.0  # danger = depth into the Warning zone d_safe <= d <= 3 d_safe (Sec. IV-D) ...
+  proximity_horizon_s: 2.0     # ... of the predicted closest approach within 2 s, x (1 - t*/2 s); 0: the distance now
+  proximity_of: action         # action: the approach if the UAV flies its chosen primitive from s; state: s' at its velocities
   crash_causes: [separation, ground, out_of_bounds, obstacle, flipped]
   alpha: [1.0, 0.1, 0.2]     # alpha_{1,2,3}, UAV reward weights (projected onto the simplex by default)
   normalize_alpha: true

@@ -16,13 +16,13 @@ exploration_initial_eps: 1.0
 exploration_final_eps: 0.05
 net_arch: [256, 256]
 q_head: factored             # Q = V + A_mot(primitive) + A_tele(node) (docs/modeling/learn.md); flat: one 35-way head
-motion_features: []          # factored head: observation groups seen by V + A_mot only, not by A_tele (docs/modeling/learn.md)
+motion_features: [target_boundary, primitive_clearance]  # factored head: observation groups seen by V + A_mot only, not by A_tele (docs/modeling/learn.md)
 tele_hysteresis: 0.2         # A3-like offset on the learned node advantage [Q units], chosen on validation seeds (docs/modeling/learn.md)
 tele_hysteresis_scale: q      # q: the offset in Q units; alpha2: times alpha2 / default alpha2 per UAV (edge tier; docs/modeling/learn.md)
 tele_time_to_trigger_s: 0.2  # deployed policy: execute a node request after 0.2 s unchanged, as the references' A3 (docs/modeling/learn.md)
 max_grad_norm: 10.0
-shield:                      # separation shield after the policy (docs/modeling/learn.md); the policy still picks the node
-  enabled: true
+shield:                      # our extension, not the paper's: separation shield after the policy (docs/modeling/learn.md)
+  enabled: false
   margin_factor: 2.0         # replace a primitive whose predicted closest approach is < 2 d_safe (as method=scripted)
   horizon_s: 2.0             # constant-velocity look-ahead [s]
   bounds_margin_m: 2.0       # keep 2 m inside the airspace after the look-ahead

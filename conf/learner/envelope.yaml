@@ -6,6 +6,7 @@ defaults:
 name: envelope
 n_steps: 3                   # n-step vector returns (MONStepReplayBuffer), as ddqn
 uav_transitions_per_gradient_step: 20  # the ddqn replay ratio (40 with the flat head: 0.10 reached at quick)
+motion_features: []          # the motion branch is DDQN's head; Envelope sees the same observation in its trunk
 q_head: factored             # Q(s, w) = V + A_mot(p) + A_tele(c), each in R^K (flat: one (35 x K) head)
 num_sample_weights: 4
 homotopy_initial: 0.0         # lambda of (1 - lambda) L_A + lambda L_B; 0 throughout = the vector loss only (morl-baselines' default)

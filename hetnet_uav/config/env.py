@@ -32,6 +32,10 @@ class ObservationConfig:
     target_boundary: bool = False  # (distance to target - target radius) / target_boundary_scale_m, clipped
     target_boundary_scale_m: float = bounded(2.0, gt=0.0)
     node_rates: bool = False  # per-node rate at the current loads (B / n' log2(1 + SINR), HAPS capped) / rate_scale
+    neighbour_approach: bool = False  # per neighbour: predicted miss distance / range, time of closest approach / T_h
+    approach_horizon_s: float = bounded(2.0, gt=0.0, le=10.0)  # T_h of neighbour_approach, primitive_clearance [s]
+    primitive_clearance: bool = False  # per primitive: predicted closest approach to a neighbour / (f d_safe)
+    clearance_factor: float = bounded(3.0, gt=0.0, le=20.0)  # f: primitive_clearance saturates at f x d_safe
     velocity_scale_mps: float = bounded(20.0, gt=0.0)
     rate_scale_mbps: float = bounded(50.0, gt=0.0)  # WR feature scale
     sinr_scale_db: float = bounded(30.0, gt=0.0)
@@ -60,6 +64,8 @@ class RewardConfig:
     arrival_reward: float = bounded(0.0, ge=0.0)  # added to R_tran for every step inside the target radius
     proximity_penalty: float = bounded(0.0, le=0.0)  # safety objective: x depth into the Warning zone per step
     proximity_range_factor: float = bounded(3.0, gt=0.0)  # Warning zone reaches this x d_safe (paper: 3)
+    proximity_horizon_s: float = bounded(0.0, ge=0.0, le=10.0)  # > 0: depth of the predicted closest approach over this [s]
+    proximity_of: str = bounded("state", choices=["state", "action"])  # approach of s' at its velocities, or of s under the chosen primitive
     haps_eta: List[float] = bounded(ge=0.0, length=2)
 
 

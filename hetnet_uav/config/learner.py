@@ -31,7 +31,7 @@ class LearnerConfig:
     uav_transitions_per_gradient_step: int = bounded(0, ge=0)  # replay ratio, constant across M (0: gradient_steps)
     n_steps: int = bounded(1, ge=1, le=100)  # n-step returns (ddqn; SB3's n-step replay)
     q_head: str = bounded("flat", choices=["flat", "factored"])  # ddqn: V + A_mot(p) + A_tele(c), or one flat head
-    motion_features: List[str] = bounded(default_factory=list, choices=["target_near", "target_boundary"])  # factored ddqn: seen by V + A_mot only
+    motion_features: List[str] = bounded(default_factory=list, choices=["target_near", "target_boundary", "neighbour_approach", "primitive_clearance"])  # factored ddqn: seen by V + A_mot only
     tele_hysteresis: float = bounded(0.0, ge=0.0)  # factored ddqn: leave the serving node only for A_tele gain > this
     tele_hysteresis_scale: str = bounded("q", choices=["q", "alpha2"])  # factored ddqn; alpha2: the offset x alpha2 / default alpha2 (edge tier)
     tele_time_to_trigger_s: float = bounded(0.0, ge=0.0, le=10.0)  # deployed policy: a node request is executed after this long unchanged (A3 TTT)

@@ -16,6 +16,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .actions import HybridActionCodec
+from .approach import closest_approach
 from .haps import DIRECTIVE_NAMES, HapsDirectives, meta_observation
 from .kernels import nearest_neighbours_compiled
 from .metrics import EpisodeAccumulator, crash_cause_codes
@@ -73,11 +74,13 @@ class SwarmEnv:
         self.airspace_size_m = np.asarray(list(sc.airspace_size_m), dtype=np.float64)
         ec = cfg.env
         self.obs_builder = ObservationBuilder(ec.observation, self.airspace_size_m, self.num_nodes,
-                                              float(cfg.scenario.target_radius_m))
+                                              float(cfg.scenario.target_radius_m),
+                                              swarm.primitive_velocity_mps, float(sc.d_safe_m))
         self.obs_dim = self.obs_builder.obs_dim
         if "node_rates" in self.obs_builder.slices:  # the only group that needs the node bandwidths
             self.obs_builder.set_rate_model(network.bandwidth_hz, self.haps_index, float(cfg.radio.haps.capacity_bps))
         self.reward_model = RewardModel(ec.reward)
+        self._primitive_vel = np.asarray(swarm.primitive_velocity_mps, dtype=np.float64)  # (P, 3) set-points [m/s]
         self.target_radius_m = float(sc.target_radius_m)
         self.t_max_steps = max(1, int(round(float(sc.t_max_s) / self.dt_s)))
         self.haps_capacity_bps = float(cfg.radio.haps.capacity_bps)
@@ -237,6 +240,14 @@ class SwarmEnv:
         alpha = self.weights.copy()
         self._apply_override()
         prev_dist = self._dist_to_target()  # from the state itself: stays right after swarm.set_state (tests)
+        rm = self.reward_model
+        prox = None
+        if rm.proximity_penalty and rm.proximity_of == "action" and self.num_uavs > 1:
+            # the chosen primitive's predicted closest approach, from s: a risky command costs at once
+            nb = self._neighbours()
+            t_star, miss = closest_approach(self.swarm.pos_m, self.swarm.vel_mps, nb[0], nb[2],
+                                            rm.proximity_horizon_s, own_vel_mps=self._primitive_vel[prim])
+            prox = rm.approach_proximity(t_star, miss, self._d_safe_m)
 
         sim = self.swarm.step(prim)
         self._last_sim = sim
@@ -251,9 +262,14 @@ class SwarmEnv:
         causes = {c: np.asarray(getattr(sim, c), dtype=bool) for c in CRASH_CAUSES}
         crash = self.reward_model.crash_flags(causes)
         wr = np.asarray(link.wr_mbps, dtype=np.float64)
-        prox = None
-        if self.reward_model.proximity_penalty and self.num_uavs > 1:
-            prox = self.reward_model.proximity(self._neighbours()[1][:, 0], self._d_safe_m)
+        if rm.proximity_penalty and rm.proximity_of == "state" and self.num_uavs > 1:
+            nb = self._neighbours()
+            if self.reward_model.proximity_horizon_s > 0.0:
+                t_star, miss = closest_approach(self.swarm.pos_m, self.swarm.vel_mps, nb[0], nb[2],
+                                                self.reward_model.proximity_horizon_s)
+                prox = self.reward_model.approach_proximity(t_star, miss, self._d_safe_m)
+            else:
+                prox = self.reward_model.proximity(nb[1][:, 0], self._d_safe_m)
         r_vec = self.reward_model.vector(r_tran, wr, crash, prox)
         scalar = scalarize(r_vec, alpha)
         handover = np.asarray(link.handover, dtype=bool)

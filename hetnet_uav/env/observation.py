@@ -24,10 +24,18 @@ target_boundary    1          (distance to the target - target radius) / target_
 node_rates         N          the rate the UAV would get on each node at the current loads,
                               B_c / n_c' log2(1 + SINR_c) (n_c' counting the UAV; HAPS at most
                               C_max / n_H'), / rate_scale: what SINR and load imply, in one number
+neighbour_approach 2 K        per neighbour of ``neighbours`` (same order): predicted miss distance
+                              d* / range in [0, 1] and time of closest approach t* / T_h in [0, 1]
+                              under constant velocities over T_h = approach_horizon_s (env/approach.py);
+                              1 and 0 when absent
+primitive_clearance P         per motion primitive p: the smallest predicted closest approach to an
+                              observed neighbour over T_h if the UAV flew p's set-point velocity and
+                              the neighbours kept theirs, / (proximity reach), in [0, 1]: which
+                              primitive keeps clear, one number each (1 when nothing is near)
 =================  =========  =====================================================
 
-``target_near``, ``target_boundary`` and ``node_rates`` come last and are filled in numpy after
-either path (no kernel change).
+``target_near``, ``target_boundary``, ``node_rates``, ``neighbour_approach`` and
+``primitive_clearance`` come last and are filled in numpy after either path (no kernel change).
 """
 
 from __future__ import annotations
@@ -37,11 +45,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .approach import closest_approach, primitive_clearance
+
 GROUP_ORDER = (
     "own_state", "attitude", "target", "neighbours", "link",
     "node_measurements", "node_loads", "weights", "haps_directive", "target_near", "target_boundary",
-    "node_rates",
+    "node_rates", "neighbour_approach", "primitive_clearance",
 )
+_NUMPY_GROUPS = ("target_near", "target_boundary", "node_rates", "neighbour_approach",
+                 "primitive_clearance")  # filled after either path
 _KERNEL_GROUPS = GROUP_ORDER[:9]  # the compiled kernel's groups, in its order
 
 
@@ -115,6 +127,16 @@ def nearest_neighbours(pos_m: np.ndarray, k: int, sensing_range_m: float) -> tup
     return near.astype(np.int64, copy=False), dist, dist <= sensing_range_m
 
 
+def builder_from_config(cfg) -> "ObservationBuilder":
+    """The observation layout of a full config without building the env (e.g. to load a model)."""
+    from hetnet_uav.sim.primitives import PrimitiveTable
+
+    sc = cfg.scenario
+    return ObservationBuilder(cfg.env.observation, list(sc.airspace_size_m), int(sc.num_tbs) + 1,
+                              float(sc.target_radius_m), PrimitiveTable(cfg.physics.controller).velocity_mps,
+                              float(sc.d_safe_m))
+
+
 class ObservationBuilder:
     """Builds ``(M, obs_dim)`` float32 observations from arrays; no per-UAV loop.
 
@@ -122,9 +144,13 @@ class ObservationBuilder:
     :param airspace_size_m: (3,) extent [m] of the airspace ``[0, X] x [0, Y] x [0, Z]``.
     :param num_nodes: N = B + 1.
     :param target_radius_m: r_target, the radius of the target sphere (``target_boundary``).
+    :param primitive_velocity_mps: ``(P, 3)`` set-point velocities of the motion primitives
+        (``primitive_clearance``).
+    :param d_safe_m: d_safe [m]; ``primitive_clearance`` is scaled by ``clearance_factor`` x d_safe.
     """
 
-    def __init__(self, obs_cfg, airspace_size_m, num_nodes: int, target_radius_m: float = 10.0):
+    def __init__(self, obs_cfg, airspace_size_m, num_nodes: int, target_radius_m: float = 10.0,
+                 primitive_velocity_mps=None, d_safe_m: float = 5.0):
         self.cfg = obs_cfg
         self.size_m = np.asarray(airspace_size_m, dtype=np.float64)
         self.diag_m = float(np.linalg.norm(self.size_m))
@@ -144,11 +170,18 @@ class ObservationBuilder:
         widths = {
             "own_state": 6, "attitude": 7, "target": 4, "neighbours": 7 * self.k, "link": n + 1,
             "node_measurements": 2 * n, "node_loads": n, "weights": 3, "haps_directive": 3, "target_near": 3,
-            "target_boundary": 1, "node_rates": n,
+            "target_boundary": 1, "node_rates": n, "neighbour_approach": 2 * self.k,
+            "primitive_clearance": 0 if primitive_velocity_mps is None else len(primitive_velocity_mps),
         }
+        if bool(obs_cfg.get("primitive_clearance", False)) and primitive_velocity_mps is None:
+            raise ValueError("env.observation.primitive_clearance needs the primitives' set-point velocities")
+        self.primitive_velocity_mps = (None if primitive_velocity_mps is None
+                                       else np.asarray(primitive_velocity_mps, dtype=np.float64))
+        self.clearance_reach_m = float(obs_cfg.get("clearance_factor", 3.0)) * float(d_safe_m)
         self.target_near_scale = float(obs_cfg.get("target_near_scale_m", 20.0))
         self.target_boundary_scale = float(obs_cfg.get("target_boundary_scale_m", 2.0))
         self.target_radius_m = float(target_radius_m)
+        self.approach_horizon_s = float(obs_cfg.get("approach_horizon_s", 2.0))
         self.slices: dict[str, slice] = {}
         start = 0
         for g in GROUP_ORDER:
@@ -184,7 +217,7 @@ class ObservationBuilder:
         """
         if self._kernel is not None:
             rows = None if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
-            return self._fill_target_near(x, self._build_compiled(x, neighbours, rows), rows)
+            return self._fill_target_near(x, self._build_compiled(x, neighbours, rows), rows, neighbours)
         out = self.build_numpy(x, neighbours)
         return out if rows is None else out[rows]
 
@@ -200,13 +233,15 @@ class ObservationBuilder:
         return estimated_rate_mbps(x.sinr_db, x.serving, x.load, self._bandwidth_hz, self._haps_index,
                                    self._haps_cap_bps)
 
-    def _fill_target_near(self, x: ObservationInputs, out: np.ndarray, rows=None) -> np.ndarray:
+    def _fill_target_near(self, x: ObservationInputs, out: np.ndarray, rows=None, neighbours=None) -> np.ndarray:
         """The numpy-filled columns (both paths): ``target_near`` (relative target /
         target_near_scale_m), ``target_boundary`` ((distance - target radius) /
-        target_boundary_scale_m, clipped to +-1) and ``node_rates`` (/ rate_scale), clipped.
-        ``rows``: ``out`` holds only these UAVs' rows."""
-        if not any(g in self.slices for g in ("target_near", "target_boundary", "node_rates")):
+        target_boundary_scale_m, clipped to +-1), ``node_rates`` (/ rate_scale), clipped, and
+        ``neighbour_approach``. ``rows``: ``out`` holds only these UAVs' rows."""
+        if not any(g in self.slices for g in _NUMPY_GROUPS):
             return out
+        if "neighbour_approach" in self.slices or "primitive_clearance" in self.slices:
+            self._fill_approach(x, out, rows, neighbours)
         if rows is not None:
             x = dataclasses.replace(x, pos_m=np.asarray(x.pos_m)[rows], target_m=np.asarray(x.target_m)[rows],
                                     sinr_db=np.asarray(x.sinr_db)[rows], serving=np.asarray(x.serving)[rows])
@@ -224,6 +259,25 @@ class ObservationBuilder:
             rate = np.nan_to_num(self.node_rates_mbps(x), nan=0.0, posinf=0.0)
             out[:, self.slices["node_rates"]] = np.clip(rate * (1.0 / self.rate_scale), -self.clip, self.clip)
         return out
+
+    def _fill_approach(self, x: ObservationInputs, out: np.ndarray, rows, neighbours) -> None:
+        """``neighbour_approach`` (d* / range and t* / T_h per neighbour, interleaved (K, 2)) and
+        ``primitive_clearance`` (per primitive, min_j d*_j(p) / reach, in [0, 1])."""
+        k = self.k
+        if neighbours is None:
+            idx, _, present = nearest_neighbours(np.asarray(x.pos_m, dtype=np.float64), k, self.range_m)
+        else:
+            idx, present = neighbours[0][:, :k], neighbours[1][:, :k] <= self.range_m
+        if "neighbour_approach" in self.slices:
+            t_star, miss = closest_approach(x.pos_m, x.vel_mps, idx, present, self.approach_horizon_s, rows)
+            feat = np.empty((t_star.shape[0], k, 2))
+            feat[:, :, 0] = np.minimum(miss * (1.0 / self.range_m), 1.0)  # inf (absent) -> 1
+            feat[:, :, 1] = t_star * (1.0 / self.approach_horizon_s)
+            out[:, self.slices["neighbour_approach"]] = feat.reshape(t_star.shape[0], 2 * k)
+        if "primitive_clearance" in self.slices:
+            miss = primitive_clearance(x.pos_m, x.vel_mps, idx, present, self.primitive_velocity_mps,
+                                       self.approach_horizon_s, rows)
+            out[:, self.slices["primitive_clearance"]] = np.minimum(miss * (1.0 / self.clearance_reach_m), 1.0)
 
     def _build_compiled(self, x: ObservationInputs, neighbours=None, rows=None) -> np.ndarray:
         m = x.pos_m.shape[0]
@@ -306,7 +360,7 @@ class ObservationBuilder:
         np.clip(out, -self.clip, self.clip, out=out)
         if not np.isfinite(out).all():  # e.g. -inf dB SINR of an unreachable node
             np.nan_to_num(out, copy=False, nan=0.0, posinf=self.clip, neginf=-self.clip)
-        return self._fill_target_near(x, out)
+        return self._fill_target_near(x, out, neighbours=neighbours)
 
     def feature_names(self) -> list[str]:
         """One name per column, for debugging and docs."""
@@ -324,5 +378,9 @@ class ObservationBuilder:
             "target_near": ["tx_near", "ty_near", "tz_near"],
             "target_boundary": ["target_edge"],
             "node_rates": [f"rate_{c}" for c in range(n)],
+            "neighbour_approach": [f"nb{i}_{f}" for i in range(k) for f in ("miss", "t_cpa")],
+            "primitive_clearance": [f"clear_p{p}" for p in range(self.slices["primitive_clearance"].stop
+                                                                  - self.slices["primitive_clearance"].start)]
+            if "primitive_clearance" in self.slices else [],
         }
         return [nm for g in self.slices for nm in names[g]]

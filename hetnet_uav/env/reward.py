@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .approach import approach_danger
+
 CRASH_CAUSES = ("separation", "ground", "out_of_bounds", "obstacle", "flipped")
 OBJECTIVES = ("transport", "weighted_rate", "crash")
 
@@ -50,6 +52,8 @@ class RewardModel:
         self.arrival_reward = float(reward_cfg.get("arrival_reward", 0.0))
         self.proximity_penalty = float(reward_cfg.get("proximity_penalty", 0.0))  # <= 0
         self.proximity_range_factor = float(reward_cfg.get("proximity_range_factor", 3.0))
+        self.proximity_horizon_s = float(reward_cfg.get("proximity_horizon_s", 0.0))
+        self.proximity_of = str(reward_cfg.get("proximity_of", "state"))
         self.eta = tuple(float(e) for e in reward_cfg.haps_eta)  # eta_1, eta_2
         causes = [str(c) for c in reward_cfg.crash_causes]
         unknown = sorted(set(causes) - set(CRASH_CAUSES))
@@ -99,6 +103,15 @@ class RewardModel:
         """
         reach = self.proximity_range_factor * float(d_safe_m)
         return np.clip(1.0 - np.asarray(nearest_dist_m, dtype=np.float64) / reach, 0.0, 1.0)
+
+    def approach_proximity(self, t_star_s: np.ndarray, miss_m: np.ndarray, d_safe_m: float) -> np.ndarray:
+        """Danger of the predicted closest approach, ``(M, K), (M, K) -> (M,)`` in [0, 1]:
+        ``max_j (1 - d*_j / (f d_safe))+ (1 - t*_j / T_h)`` with T_h = ``proximity_horizon_s``
+        (env/approach.py). A neighbour at its closest now (t* = 0) counts as in :meth:`proximity`;
+        one on a collision course 1 s ahead of T_h = 2 s counts half.
+        """
+        return approach_danger(t_star_s, miss_m, self.proximity_range_factor * float(d_safe_m),
+                               self.proximity_horizon_s)
 
     def vector(self, r_tran: np.ndarray, wr_mbps: np.ndarray, crash: np.ndarray,
                proximity: np.ndarray | None = None) -> np.ndarray:

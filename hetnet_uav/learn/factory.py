@@ -147,10 +147,9 @@ def configure_acting(model, cfg, env=None) -> None:
     core = getattr(env, "env", env) if env is not None else None
     builder = getattr(core, "obs_builder", None) if core is not None else None
     if builder is None:  # load without an env: rebuild the layout from the config
-        from hetnet_uav.env.observation import ObservationBuilder
+        from hetnet_uav.env.observation import builder_from_config
 
-        builder = ObservationBuilder(cfg.env.observation, list(cfg.scenario.airspace_size_m),
-                                     int(cfg.scenario.num_tbs) + 1, float(cfg.scenario.target_radius_m))
+        builder = builder_from_config(cfg)
     model.shield = make_shield(cfg, builder)
     model.shielded_target = bool(cfg.learner.get("shield", {}).get("shielded_target", True))
     model.tele_hysteresis = float(cfg.learner.get("tele_hysteresis", 0.0))

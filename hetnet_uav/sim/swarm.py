@@ -104,6 +104,7 @@ class QuadSwarm:
     # ---- read-only views ---------------------------------------------------------------------
     num_primitives = property(lambda self: len(self.primitives))
     primitive_names = property(lambda self: list(self.primitives.names))
+    primitive_velocity_mps = property(lambda self: self.primitives.velocity_mps)  # (P, 3) set-points [m/s]
     pos_m = property(lambda self: _readonly(self.backend.pos_m))
     vel_mps = property(lambda self: _readonly(self.backend.vel_mps))
     quat_xyzw = property(lambda self: _readonly(self.backend.quat_xyzw))

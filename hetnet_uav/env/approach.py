@@ -1,0 +1,97 @@
+"""Closest approach of every UAV to its observed neighbours under constant velocities.
+
+The Warning zone (d_safe <= d <= 3 d_safe, Sec. IV-D) reacts to the distance of now: at a
+24 m/s closing speed it is crossed in ~0.4 s, too late for a dodge to start. The closest
+approach over a horizon T_h says ~T_h earlier that two UAVs are on a collision course, and
+how a velocity change moves the miss distance (the safety objective's earlier danger signal
+and the ``neighbour_approach`` observation group; docs/modeling/env.md).
+
+For neighbour j of UAV m: r = x_j - x_m [m], v = v_j - v_m [m/s],
+t* = clip(-r.v / |v|^2, 0, T_h) [s], d* = |r + v t*| [m] (exact for straight lines).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def closest_approach(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, present: np.ndarray,
+                     horizon_s: float, rows: np.ndarray | None = None,
+                     own_vel_mps: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Time and distance of the closest approach to each listed neighbour.
+
+    :param pos_m: ``(M, 3)`` positions [m]; :param vel_mps: ``(M, 3)`` velocities [m/s].
+    :param idx: ``(M, K)`` neighbour indices (-1: none); :param present: ``(M, K)`` bool, the
+        neighbour is observed (within the sensing range).
+    :param horizon_s: T_h [s]; 0 gives t* = 0 and d* = the distance now.
+    :param rows: only these UAVs ``(R,)`` (``idx``/``present`` still ``(M, K)``).
+    :param own_vel_mps: ``(R, 3)`` the velocity the UAV itself is assumed to fly (e.g. the
+        set-point of the primitive it chose) instead of its own row of ``vel_mps``.
+    :return: ``t_star_s (R, K)`` in [0, T_h] (0 where absent) and ``miss_m (R, K)`` (inf where absent).
+    """
+    pos = np.asarray(pos_m, dtype=np.float64)
+    vel = np.asarray(vel_mps, dtype=np.float64)
+    idx = np.asarray(idx)
+    present = np.asarray(present, dtype=bool) & (idx >= 0)
+    own = np.arange(pos.shape[0]) if rows is None else np.asarray(rows, dtype=np.int64)
+    idx, present = idx[own], present[own]
+    j = np.where(present, idx, own[:, None])  # absent -> self: r = v = 0
+    r = pos[j] - pos[own, None, :]
+    mine = vel[own] if own_vel_mps is None else np.asarray(own_vel_mps, dtype=np.float64)
+    v = np.where(present[:, :, None], vel[j] - mine[:, None, :], 0.0)
+    vv = np.einsum("ijk,ijk->ij", v, v)
+    rv = np.einsum("ijk,ijk->ij", r, v)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(vv > 1e-12, -rv / vv, 0.0)
+    t = np.clip(t, 0.0, float(horizon_s))
+    gap = r + v * t[:, :, None]
+    miss = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap))
+    return np.where(present, t, 0.0), np.where(present, miss, np.inf)
+
+
+def primitive_clearance(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, present: np.ndarray,
+                        primitive_velocity_mps: np.ndarray, horizon_s: float,
+                        rows: np.ndarray | None = None) -> np.ndarray:
+    """``(R, P)`` smallest predicted closest approach [m] to an observed neighbour over T_h if
+    the UAV flew primitive p's set-point velocity and every neighbour kept its velocity
+    (inf when no neighbour is observed): the separation rule of ``method=scripted`` and of the
+    shield, as numbers the policy can read instead of a rule that overrides it.
+
+    :param primitive_velocity_mps: ``(P, 3)`` set-point velocities [m/s]; other parameters as
+        :func:`closest_approach`.
+    """
+    pos = np.asarray(pos_m, dtype=np.float64)
+    vel = np.asarray(vel_mps, dtype=np.float64)
+    vp = np.asarray(primitive_velocity_mps, dtype=np.float64)
+    idx = np.asarray(idx)
+    present = np.asarray(present, dtype=bool) & (idx >= 0)
+    own = np.arange(pos.shape[0]) if rows is None else np.asarray(rows, dtype=np.int64)
+    idx, present = idx[own], present[own]
+    j = np.where(present, idx, own[:, None])
+    r = (pos[j] - pos[own, None, :])[:, None, :, :]  # (R, 1, K, 3)
+    v = vel[j][:, None, :, :] - vp[None, :, None, :]  # (R, P, K, 3): neighbour minus own set-point
+    vv = np.einsum("ipkd,ipkd->ipk", v, v)
+    rv = np.einsum("ipkd,ipkd->ipk", np.broadcast_to(r, v.shape), v)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(vv > 1e-12, -rv / vv, 0.0)
+    t = np.clip(t, 0.0, float(horizon_s))
+    gap = r + v * t[..., None]
+    miss = np.sqrt(np.einsum("ipkd,ipkd->ipk", gap, gap))
+    miss = np.where(present[:, None, :], miss, np.inf)
+    return miss.min(axis=2) if miss.shape[2] else np.full(miss.shape[:2], np.inf)
+
+
+def approach_danger(t_star_s: np.ndarray, miss_m: np.ndarray, reach_m: float, horizon_s: float) -> np.ndarray:
+    """``(…, K) -> (…,)`` danger in [0, 1] of the most dangerous neighbour:
+    ``max_j (1 - d*_j / reach)+ (1 - t*_j / T_h)``.
+
+    With T_h = 0 (or a neighbour at its closest now, t* = 0) it is the depth into the Warning
+    zone ``(1 - d / reach)+`` of ``RewardModel.proximity``; a collision course 1 s ahead of a
+    2 s horizon counts half of the same miss distance reached now.
+    """
+    depth = np.clip(1.0 - np.asarray(miss_m, dtype=np.float64) / float(reach_m), 0.0, 1.0)
+    if horizon_s > 0.0:
+        depth = depth * (1.0 - np.asarray(t_star_s, dtype=np.float64) / float(horizon_s))
+    if depth.shape[-1] == 0:
+        return np.zeros(depth.shape[:-1])
+    return depth.max(axis=-1)
