@@ -8,20 +8,13 @@ import numpy as np
 import pytest
 
 from hetnet_uav.cognition import edge_agent
-from hetnet_uav.cognition.backends import rule
 from hetnet_uav.cognition.backends.base import Completion, LLMBackend, PrefixedTexts, Request, RequestBatch
 from hetnet_uav.cognition.backends.rule import RuleEdgeBackend
 from hetnet_uav.cognition.edge_agent import EdgeAgents
 from hetnet_uav.cognition.prompts import EDGE_ROLE, is_plain
 from hetnet_uav.cognition.scheduler import CallScheduler, TicketBatch
-from hetnet_uav.cognition.transcript import (
-    PromptEncoder,
-    TranscriptWriter,
-    json_str,
-    prompt_hash,
-    read_transcript,
-    segments,
-)
+from hetnet_uav.cognition.records import BatchEncoder, prompt_hash
+from hetnet_uav.cognition.transcript import TranscriptWriter, read_transcript, segments
 from hetnet_uav.cognition.wrapper import CognitiveSwarmEnv
 from cognition_helpers import FakeSwarmEnv, ScriptedBackend, cfg_for
 
@@ -82,50 +75,16 @@ def test_batched_run_equals_one_call_at_a_time(tmp_path, monkeypatch, trigger, p
     assert with_bodies and set(with_bodies) == {plain}
 
 
-def test_discard_only_steps_give_what_a_full_tick_pass_gives(tmp_path, monkeypatch):
-    """A step whose only work is discarding the calls of ended flights skips the rest of the
-    tick pass; the infos, α, counters and records equal those of the full pass."""
-    from hetnet_uav.config import compose
-    from hetnet_uav.env.core import SwarmEnv
-
-    taken = []
-    fast = CognitiveSwarmEnv._discards_only
-    monkeypatch.setattr(CognitiveSwarmEnv, "_discards_only",
-                        lambda self, step: taken.append(fast(self, step)) or taken[-1])
-
-    def run(name):
-        cfg = compose(["method=hier_llm", "scenario.num_uavs=40", "scenario.t_max_s=1.3", "seed=5"])
-        env = SwarmEnv(cfg)
-        w = CognitiveSwarmEnv(env, cfg, tmp_path / name)
-        w.reset(seed=5)
-        rng = np.random.default_rng(5)
-        infos, alphas = [], []
-        for _ in range(125):
-            info = w.step(env.join_action(rng.integers(0, env.num_primitives, size=40), env.serving))[4]
-            infos.append({k: v for k, v in info.items() if k.startswith(("llm_", "haps_"))})
-            alphas.append(np.array(env.weights))
-        w.close()
-        recs = [_strip(r) for r in read_transcript(tmp_path / name / "llm_transcript.jsonl")]
-        return infos, np.array(alphas), dict(w.totals), recs
-
-    infos, alphas, totals, recs = run("fast")
-    assert sum(taken) >= 2  # the short flights end with calls outstanding between ticks
-    monkeypatch.setattr(CognitiveSwarmEnv, "_discards_only", lambda self, step: False)
-    infos_ref, alphas_ref, totals_ref, recs_ref = run("full")
-    np.testing.assert_array_equal(alphas, alphas_ref)
-    assert totals == totals_ref and recs == recs_ref and totals["discarded"] > 0
-    assert len(infos) == len(infos_ref)
-    for a, b in zip(infos, infos_ref):
-        assert a.keys() == b.keys()
-        for k in a:
-            np.testing.assert_array_equal(a[k], b[k])
-
-
 def test_batched_lines_are_json_dumps_of_the_records(tmp_path):
-    run = _real_run(tmp_path, True, keep_lines=True)
+    """The file-only run's lines (the batch encoder) are ``json.dumps`` of the records of the same
+    run kept in memory (the reference), but for the session id and the wall latency."""
+    run = _real_run(tmp_path / "file", True)
+    ref = _real_run(tmp_path / "kept", True, keep_lines=True)
     lines = (run["dir"] / "llm_transcript.jsonl").read_text(encoding="utf-8").splitlines()
-    assert len(lines) == len(run["records"]) > 50
-    for line, rec in zip(lines, run["records"]):
+    assert len(lines) == len(ref["records"]) > 50
+    session = json.loads(lines[0])["session"]
+    for line, rec in zip(lines, ref["records"]):
+        rec = dict(rec, session=session, wall_latency_s=json.loads(line)["wall_latency_s"])
         assert line == json.dumps(rec, ensure_ascii=False)
 
 
@@ -240,67 +199,43 @@ def test_rule_answer_cache_is_exact_and_bounded():
     small, fresh = RuleEdgeBackend(cache_size=5), RuleEdgeBackend()
     for p in prompts * 2:
         assert small.answer(p) == fresh.answer(p) == RuleEdgeBackend().answer(p)
-        assert len(small._cache) <= 5
+        assert small._answer_to.cache_info().currsize <= 5
     batch = small.complete_batch(RequestBatch("edge", list(range(len(prompts))), prompts, 0.0))
     assert [c.text for c in batch] == [fresh.answer(p) for p in prompts]
-    assert len(small._completions) <= 5
-
-
-@pytest.mark.parametrize("prompt", [
-    EDGE_ROLE + "\n[Current State]: s.\n[Historical Examples]: e.\n[Task]: t",  # the built layout
-    EDGE_ROLE + "\n[Current State]: s.\n[Historical Example]: one.",  # examples last, no newline
-    EDGE_ROLE + "\n[Current State]: s.\n[Task]: t\n[Historical Examples]: late.",  # examples elsewhere
-    EDGE_ROLE + "\n[Current State]: s.\n[Task]: t",  # no examples
-    EDGE_ROLE + "\n[Current State]: only",  # state last
-    EDGE_ROLE + "\n[Current State]: s.\n",  # trailing newline
-    "[Current State]: first.\n[Historical Examples]: e.",  # no role line
-    "x\n[Historical Examples]: e.\n[Current State]: s.",  # reordered
-    EDGE_ROLE + "\nno state",
-    "",
-])
-def test_rule_edge_lines_equal_the_generic_line_search(prompt):
-    """The rule backend's fast path for the built layout finds the same two lines as the scan."""
-    assert rule._edge_lines(prompt) == (rule._line_starting(prompt, "[Current State]"),
-                                        rule._line_starting(prompt, "[Historical Example"))
-
-
-def _general_answer(backend, prompt):
-    """The rule answer through the line search and ``_STATE`` (the path before the fast match)."""
-    state = rule._line_starting(prompt, "[Current State]")
-    m = rule._STATE.search(prompt if state is None else state)
-    if m is None:
-        return "I cannot read the current state."
-    ex = rule._line_starting(prompt, "[Historical Example") or ""
-    return backend._weights_text(m.group(2) or "Safe", m.group(3), m.group(1), ex)
+    assert fresh._answer_to.cache_info().currsize == len(prompts)  # 24 distinct (descriptors, examples)
 
 
 _S = "[Current State]: Distance to target is Near. Neighbor UAV-7 is in the Critical zone (3.1m). Network link to TBS-2 is Degraded."
-_E = "[Historical Example]: When Neighbor was Critical and Link was Degraded, optimal weights were (0.1, 0.2, 0.7) to x."
+_E = "[Historical Example]: When Neighbor was Critical and Link was Degraded, optimal weights were (0.1, 0.25, 0.65) to x."
 
 
-@pytest.mark.parametrize("prompt", [
-    "\n".join([EDGE_ROLE, _S, _E, "[Task]: t"]),  # the built layout
-    "\n".join([EDGE_ROLE, _S, _E]),  # examples last
-    "\n".join([EDGE_ROLE, _S + " more", _E]),  # text after the state: the match must end the line
-    "\n".join([EDGE_ROLE, "[Current State]: junk. " + _S[17:], _E]),  # state found later in the line
-    # a state line cut short: the rest of the pattern is on the next line (no match within the line)
-    "\n".join([EDGE_ROLE, _S[:_S.index("(") + 5], "x). Network link to HAPS is Stable.", _E]),
-    "\n".join([EDGE_ROLE, _S.replace("Neighbor UAV-7 is in the Critical zone (3.1m)",
-                                      "No neighbor UAV is within range"), _E]),
-    "\n".join([EDGE_ROLE, _S[:_S.index("Neighbor")] + "No neighbor UAV is within ",
-                "range. Network link to HAPS is Stable.", _E]),
-    "\n".join([EDGE_ROLE, _S, "[Task]: t", _E]),  # examples not next
-    "\n".join([EDGE_ROLE, _S]),  # no examples
-    "\n".join([EDGE_ROLE, _S.replace("TBS-2", "TBS 2"), _E]),  # a name with a space
+_CRITICAL = "[0.1, 0.05, 0.85]"  # the table's Critical row
+_BLENDED = "[0.1, 0.15, 0.75]"  # (0.1, 0.05, 0.85) / 2 + (0.1, 0.25, 0.65) / 2
+_UNREAD = "I cannot read the current state."
+_NO_NEIGHBOUR = _S.replace("Neighbor UAV-7 is in the Critical zone (3.1m)", "No neighbor UAV is within range")
+
+
+@pytest.mark.parametrize("prompt,plain,blended", [
+    ("\n".join([EDGE_ROLE, _S, _E, "[Task]: t"]), _CRITICAL, _BLENDED),  # the built layout
+    ("\n".join([EDGE_ROLE, _S, _E]), _CRITICAL, _BLENDED),  # examples last
+    ("\n".join([EDGE_ROLE, _S + " more", _E]), _CRITICAL, _BLENDED),  # text after the state
+    ("\n".join([EDGE_ROLE, "[Current State]: junk. " + _S[17:], _E]), _CRITICAL, _BLENDED),  # later in the line
+    # a state line cut short: the rest is on the next line (the state must be on one line)
+    ("\n".join([EDGE_ROLE, _S[:_S.index("(") + 5], "x). Network link to HAPS is Stable.", _E]), _UNREAD, _UNREAD),
+    ("\n".join([EDGE_ROLE, _NO_NEIGHBOUR, _E]), "[0.6, 0.25, 0.15]", "[0.6, 0.25, 0.15]"),  # Safe, Degraded
+    ("\n".join([EDGE_ROLE, _S, "[Task]: t", _E]), _CRITICAL, _BLENDED),  # examples not next
+    ("\n".join([EDGE_ROLE, _E, _S]), _CRITICAL, _BLENDED),  # examples first
+    ("\n".join([EDGE_ROLE, _S]), _CRITICAL, _CRITICAL),  # no examples
+    ("\n".join([EDGE_ROLE, _S.replace("TBS-2", "TBS 2"), _E]), _UNREAD, _UNREAD),  # a name with a space
+    ("\n".join([EDGE_ROLE, _S[16:], _E]), _UNREAD, _UNREAD),  # no [Current State] head
 ])
 @pytest.mark.parametrize("blend", [0.0, 0.5])
-def test_rule_fast_match_answers_as_the_general_path(prompt, blend):
-    """The one-match path for the built layout gives the line search's answer, or steps aside."""
+def test_rule_answers_from_the_state_and_examples_lines(prompt, plain, blended, blend):
+    """The answer, worked out by hand, wherever the two lines are; a batch of bodies after one
+    role line (a tick's) gives the answers of the whole prompts."""
     backend = RuleEdgeBackend(example_blend=blend)
-    assert backend.answer(prompt) == _general_answer(backend, prompt)
-    # a tick's batch: the role line and the bodies (the same texts); every body is read as its prompt
+    assert backend.answer(prompt) == (blended if blend else plain)
     body = prompt[len(EDGE_ROLE) + 1:]
-    assert backend.answer_body(body) == backend.answer(prompt)
     texts = PrefixedTexts(EDGE_ROLE + "\n", [body, "junk", ""])
     assert list(texts) == [prompt, EDGE_ROLE + "\njunk", EDGE_ROLE + "\n"] and texts[1:] == list(texts)[1:]
     batch = RuleEdgeBackend(example_blend=blend).complete_batch(RequestBatch("edge", [0, 1, 2], texts, 0.0))
@@ -352,8 +287,8 @@ def test_fast_prompts_equal_the_reference(monkeypatch):
     assert any("Neighbor UAV-" in p for p in fast) and any("No neighbor" in p for p in fast)
     # the bodies the transcript writes without escaping: the prompts after the role line, plain
     assert [EDGE_ROLE + "\n" + s for s in bodies] == fast and all(is_plain(s) for s in bodies)
-    enc = PromptEncoder(EDGE_ROLE + "\n")
-    assert [enc.plain_body(s) for s in bodies] == [enc(p) for p in fast]
+    enc = BatchEncoder(EDGE_ROLE + "\n", m)
+    assert enc.prompt_groups(None, bodies) == enc.prompt_groups(fast)
     # a node name that JSON must escape: no bodies (the prompts are escaped as usual)
     names = list(snap["node_names"])
     names[int(env.serving[0])] = 'TBS "north"'
@@ -369,11 +304,15 @@ def test_fast_prompts_equal_the_reference(monkeypatch):
     EDGE_ROLE,  # the prefix without its newline
     "",
 ])
-def test_prompt_encoder_equals_json_and_sha256(prompt):
-    enc = PromptEncoder(EDGE_ROLE + "\n")
-    text, sha = enc(prompt)
-    assert text == json_str(prompt).encode("utf-8") == json.dumps(prompt, ensure_ascii=False).encode("utf-8")
-    assert sha == prompt_hash(prompt)
+def test_prompt_groups_equal_json_and_sha256(prompt):
+    (group,) = BatchEncoder(EDGE_ROLE + "\n", 1).prompt_groups([prompt])
+    assert group == _prompt_group(prompt)
+
+
+def _prompt_group(prompt: str) -> bytes:
+    """The prompt's two fields as ``json.dumps`` writes them in a record, by hand."""
+    sha = prompt_hash(prompt)
+    return f'"prompt": {json.dumps(prompt, ensure_ascii=False)}, "prompt_sha256": "{sha}"'.encode("utf-8")
 
 
 @pytest.mark.parametrize("text,plain", [
@@ -387,9 +326,8 @@ def test_plain_bodies_encode_as_json_without_escaping(text, plain):
     """:func:`is_plain` admits only text whose JSON is itself with ``\\n`` for newlines."""
     assert is_plain(text) is plain
     if plain:
-        body_json, sha = PromptEncoder(EDGE_ROLE + "\n").plain_body(text)
-        assert body_json == json.dumps(EDGE_ROLE + "\n" + text, ensure_ascii=False).encode("utf-8")
-        assert sha == prompt_hash(EDGE_ROLE + "\n" + text)
+        (group,) = BatchEncoder(EDGE_ROLE + "\n", 1).prompt_groups(None, [text])
+        assert group == _prompt_group(EDGE_ROLE + "\n" + text)
 
 
 def test_background_compression_keeps_every_record(tmp_path):

@@ -184,40 +184,20 @@ def test_compiled_stale_hits_equal_a_binary_search_by_hand():
         assert out[:n].tolist() == want and np.array_equal(stale, want_stale)
 
 
-@needs_numba
-def test_compiled_end_of_flights_equals_the_numpy_path(tmp_path, monkeypatch):
-    """The wrapper's end-of-flight bookkeeping in one compiled call (memory close with the
-    interval's mean α, counters zeroed) leaves the memory, the counters and α as the numpy path."""
-    import hetnet_uav.cognition.wrapper as W
-    from hetnet_uav.config import compose
-    from hetnet_uav.env.core import SwarmEnv
+def test_close_flights_stores_the_time_averaged_alpha_and_the_outcome():
+    """Three UAVs end their interval: UAV 0 after 4 steps (α summed to (2, 1, 1): mean (0.5, 0.25,
+    0.25)), UAV 1 after 0 steps (the α in force), UAV 2 crashed; UAV 3 has no open experience."""
+    from hetnet_uav.cognition.memory import FewShotMemory
 
-    def run(name):
-        cfg = compose(["method=hier_llm", "scenario.num_uavs=40", "scenario.t_max_s=1.3", "seed=2"])
-        env = SwarmEnv(cfg)
-        w = W.CognitiveSwarmEnv(env, cfg, tmp_path / name)
-        w.reset(seed=2)
-        rng = np.random.default_rng(2)
-        ended, eps = 0, []
-        for _ in range(90):
-            action = env.join_action(rng.integers(0, env.num_primitives, size=40), env.serving)
-            _, _, term, trunc, info = w.step(action)
-            ended += int(np.count_nonzero(term | trunc))
-            eps += [{k: v for k, v in e.items() if k.startswith("llm_")} for e in info.get("episodes", ())]
-        mem = w.edge.memory
-        mem_fields = ("weights", "outcome", "success", "valid", "usable", "_open_slot")
-        wrapper_fields = ("flight_calls", "flight_failures", "flight_latency_sum_s", "flight_latency_n",
-                          "_int_reward", "_int_alpha", "_int_start", "_have_interval")
-        state = {f: getattr(mem, f).copy() for f in mem_fields}
-        state.update({f: getattr(w, f).copy() for f in wrapper_fields})
-        w.close()
-        return ended, eps, state, np.array(env.weights)
-
-    ended, eps, state, alpha = run("compiled")
-    monkeypatch.setattr(W, "flights_end_kernel", None)
-    ended_ref, eps_ref, state_ref, alpha_ref = run("numpy")
-    assert ended == ended_ref > 20 and eps == eps_ref and len(eps) > 20
-    np.testing.assert_array_equal(alpha, alpha_ref)
-    for k in state:
-        assert np.array_equal(state[k], state_ref[k], equal_nan=True), k
-    assert state["valid"].any()
+    for numba in (False, True):
+        mem = FewShotMemory(4, 3, kin_dim=2, use_numba=numba)
+        mem.open(np.arange(3), np.ones((3, 2)), np.zeros(3), np.zeros(3), np.zeros(3))
+        alpha_now = np.array([[0.9, 0.05, 0.05], [0.2, 0.1, 0.7], [0.3, 0.3, 0.4], [1.0, 0.0, 0.0]])
+        mem.close_flights(np.arange(4), np.array([-5.0, -20.0, 0.0, 1.0]),
+                          np.array([[2.0, 1.0, 1.0], [0.0, 0.0, 0.0], [0.6, 0.6, 0.8], [9.0, 9.0, 9.0]]),
+                          np.array([4, 0, 2, 7]), alpha_now, np.array([False, False, True, False]), -10.0)
+        np.testing.assert_allclose(mem.weights[:3, 0], [[0.5, 0.25, 0.25], [0.2, 0.1, 0.7], [0.3, 0.3, 0.4]])
+        np.testing.assert_allclose(mem.outcome[:3, 0], [-5.0, -20.0, 0.0])
+        assert mem.valid[:, 0].tolist() == [True, True, True, False]
+        assert mem.usable[:, 0].tolist() == [True, False, False, False]  # -20 < rho; UAV 2 crashed
+        assert not mem.valid[3].any() and mem.num_successful().tolist() == [1, 0, 0, 0]

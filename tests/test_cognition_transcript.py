@@ -229,38 +229,3 @@ def test_a_killed_run_resumes_with_one_history_across_rotations(tmp_path, monkey
     assert after[:at_checkpoint] == before[:at_checkpoint]  # the kept history, unchanged
     resumed = [r["session"] for r in after[at_checkpoint:]]
     assert resumed and before[at_checkpoint - 1]["session"] not in resumed  # nothing of the killed stretch
-
-
-def test_deferred_lines_are_made_late_but_land_in_order(tmp_path):
-    """defer_lines: the maker runs only when something else is written, flushed, located or
-    closed; its records sit between those before and after it, and are counted at once."""
-    path = tmp_path / "t.jsonl"
-    w = TranscriptWriter(path, fast=True, segment_bytes=0)
-    made = []
-
-    def maker(i):
-        def make():
-            made.append(i)
-            return [(json.dumps(_rec(i), ensure_ascii=False) + "\n").encode()]
-        return make
-
-    def line(i):
-        return [(json.dumps(_rec(i), ensure_ascii=False) + "\n").encode()]
-
-    w.write_lines(line(0), count=1)
-    w.defer_lines(maker(1), 1)
-    w.defer_lines(maker(2), 1)
-    assert made == [] and w.count == 3
-    w.write_lines(line(3), count=1)  # makes 1 and 2 first
-    assert made == [1, 2]
-    w.defer_lines(maker(4), 1)
-    pos = w.position()  # a checkpoint's position holds the deferred record
-    assert made == [1, 2, 4] and pos["bytes"] == sum(_line_bytes(i) for i in range(5)) == path.stat().st_size
-    w.defer_lines(maker(5), 1)
-    w.write(_rec(6))
-    w.defer_lines(maker(7), 1)
-    w.close()
-    assert [r["caller"] for r in read_transcript(path)] == [i % 7 for i in range(8)]
-    assert [r["sim_time_s"] for r in read_transcript(path)] == [i * 0.05 for i in range(8)]
-    with pytest.raises(ValueError, match="defer_lines"):
-        TranscriptWriter(None).defer_lines(maker(8), 1)

@@ -141,45 +141,6 @@ def _example_codes(idx, slots, found, weights, neighbour_zone, link_state, codes
 example_codes_kernel = njit(cache=True)(_example_codes) if njit is not None else None
 
 
-def _flights_end(idx, step, crashed, rho_thresh, int_reward, int_alpha, int_start, alpha_now, close_memory,
-                 open_slot, b_weights, b_outcome, b_success, b_valid, b_usable,
-                 calls, failures, latency_sum_s, latency_n, have_interval):  # pragma: no cover
-    """The wrapper's bookkeeping when the flights of slots ``idx`` (unique) end at ``step``: with
-    ``close_memory``, ``FewShotMemory.close`` (:func:`_memory_close`) of each slot's open
-    experience with its interval reward and time-averaged α (``int_alpha / (step - int_start)``,
-    the α in force ``alpha_now`` when nothing accumulated), then the slot's interval sums and
-    flight counters zeroed and its interval restarted at ``step`` (mirrors
-    ``CognitiveSwarmEnv._end_flights``)."""
-    k = idx.shape[0]
-    if close_memory:
-        outcome, weights = np.empty(k), np.empty((k, 3))
-        for r in range(k):
-            u = idx[r]
-            n = step - int_start[u]
-            outcome[r] = int_reward[u]
-            for d in range(3):
-                weights[r, d] = int_alpha[u, d] / n if n > 0 else alpha_now[u, d]
-        _memory_close_compiled(idx, outcome, crashed, weights, rho_thresh, open_slot,
-                               b_weights, b_outcome, b_success, b_valid, b_usable)
-    for r in range(k):
-        u = idx[r]
-        calls[u] = 0
-        failures[u] = 0
-        latency_sum_s[u] = 0.0
-        latency_n[u] = 0
-        int_reward[u] = 0.0
-        for d in range(3):
-            int_alpha[u, d] = 0.0
-        have_interval[u] = False
-        int_start[u] = step
-
-
-_memory_close_compiled = memory_close_kernel  # called from the compiled _flights_end
-
-
-flights_end_kernel = njit(cache=True)(_flights_end) if njit is not None else None
-
-
 def _stale_hits(callers, open_, stale, ids, out):  # pragma: no cover
     """``CallScheduler.discard`` for one batch whose ``callers`` ascend strictly: each of ``ids``
     (ascending) found open and not yet stale is marked stale and its position written to

@@ -144,6 +144,19 @@ class FewShotMemory:
         f["usable"][at] = success
         self._open_slot[idx] = -1
 
+    def close_flights(self, idx: np.ndarray, reward_sum: np.ndarray, alpha_sum: np.ndarray, steps: np.ndarray,
+                      alpha_now: np.ndarray, crashed: np.ndarray, rho_thresh: float) -> None:
+        """:meth:`close` at the end of the reflection intervals of UAVs ``idx`` (k,) (a tick, or
+        their flights ended): ``reward_sum`` (k,) the scalarized reward summed over the interval,
+        ``alpha_sum`` (k, 3) α summed over its ``steps`` (k,) control steps; the weights used are
+        their time-average, or ``alpha_now`` (k, 3), the α in force, for an interval of no step."""
+        steps = np.asarray(steps)
+        weights = np.asarray(alpha_sum, dtype=float) / np.maximum(steps, 1)[:, None]
+        empty = steps <= 0
+        if empty.any():
+            weights[empty] = np.asarray(alpha_now, dtype=float)[empty]
+        self.close(idx, reward_sum, crashed, weights, rho_thresh)
+
     #: arrays of :meth:`state_dict` (the ring buffers and their write counters)
     STATE_ARRAYS = ("kin", "kin_sq", "neighbour_zone", "link_state", "target_state", "weights", "outcome",
                     "success", "valid", "usable", "count")

@@ -149,6 +149,19 @@ class CircuitBreaker:
                     "again after %d, then up to %d ticks (counted in the run summary; cognition.breaker_*)",
                     self.tier, why, reason or "failure", self.retry_ticks, self.max_retry_ticks)
 
+    def record_resolved(self, successes: int, fails: list) -> None:
+        """:meth:`record` of resolved calls: ``successes`` and the failed ``(Resolution, outcome)``
+        pairs (their longest wall time since submission, the last one's error as the reason)."""
+        if not self.enabled or (successes == 0 and not fails):
+            return
+        now = time.perf_counter()
+        wall = max((now - r.ticket.submit_wall_s for r, _ in fails), default=0.0)
+        reason = ""
+        if fails:
+            r, o = fails[-1]
+            reason = (r.completion.error if r.completion is not None and r.completion.error else None) or o
+        self.record(successes, len(fails), wall, reason)
+
     def stats(self) -> dict:
         return {"degraded": self.opened, "recovered": self.recovered, "skipped": self.skipped,
                 "state": self.state}
@@ -262,15 +275,11 @@ class TicketBatch:
     open: np.ndarray  # (R,) bool, fate not decided yet
     stale: np.ndarray  # (R,) bool, the caller's flight ended (discard)
     callers_sorted: bool = False  # callers strictly ascending (discard by binary search)
-    # ((R,) JSON of each prompt after its role line, (R,) SHA-256 hex) of plain prompt bodies, for
-    # the records; made by the caller right after submission, while the bodies are in cache
-    prompt_parts: Optional[tuple] = None
     # (k,) positions marked stale since the last resolution (ascending arrays; the discard-only
     # steps resolve them without a pass over the batch's columns)
     stale_new: list = field(default_factory=list)
     n_open: int = -1  # open calls (-1: all R, set in __post_init__)
     due_min: int = 0  # the smallest due step at submission (a lower bound for the open calls)
-    line_consts: Optional[tuple] = None  # the records' batch-wide parts (made by the wrapper)
 
     def __post_init__(self):
         if self.n_open < 0:

@@ -1,8 +1,6 @@
 """``llm_transcript.jsonl``: one JSON object per LLM call, written when the call's fate in
 the simulation is decided (applied, failed, dropped, discarded) and flushed at the end of that
-step; the records of calls discarded on a step with nothing else to decide (flights that ended
-between ticks) are flushed with the next step that has (at most T_LLM later), a checkpoint's
-:meth:`TranscriptWriter.position` or the close, in the order they were written.
+step. The records and their encoding: :mod:`.records`.
 
 Fields: ``session`` (id of the wrapper that wrote it: train and eval append to one file),
 ``reset`` (env resets of that wrapper before the call), ``tier`` (edge | haps), ``caller``
@@ -30,8 +28,8 @@ runs at a time, and :meth:`TranscriptWriter.close` waits for it. Until it is don
 plain segment is there and reads the same.
 
 Writing many records at once (:meth:`TranscriptWriter.write_lines`): the caller encodes
-them (:func:`json_line` is ``json.dumps(record, ensure_ascii=False)``; the wrapper builds the
-same text from templates) and one ``write`` takes them all.
+them (:class:`.records.BatchEncoder`, byte for byte :func:`.records.json_line`) and one
+``write`` takes them all.
 
 Rotation never loses or duplicates a record if killed: the active file is first *renamed*
 to the plain segment (atomic), then compressed to a temporary file that is renamed to the
@@ -42,101 +40,20 @@ index and ignores a plain segment beside it.
 from __future__ import annotations
 
 import gzip
-import hashlib
 import json
 import math
 import os
 import re
 import threading
-from binascii import hexlify
-from json.encoder import encode_basestring
 from pathlib import Path
-from typing import Callable, Iterator, Optional, Sequence
+from typing import Iterator, Optional, Sequence
+
+from .records import json_line, prompt_hash  # noqa: F401 - prompt_hash: part of the transcript's API
 
 TRANSCRIPT_NAME = "llm_transcript.jsonl"
 #: default rotation size of the active file [bytes] (``cognition.transcript_segment_mb``)
 SEGMENT_BYTES = 8 << 20
 GZIP_LEVEL = 6  # level 9 saves ~2 % more at 2/3 of the speed (measured on a transcript)
-
-
-def prompt_hash(prompt: str) -> str:
-    """SHA-256 hex digest of the prompt text (UTF-8)."""
-    return hashlib.sha256(prompt.encode("utf-8")).hexdigest()
-
-
-_ENCODER = json.JSONEncoder(ensure_ascii=False)  # json.dumps(..., ensure_ascii=False), built once
-
-
-def json_line(record: dict) -> str:
-    """``json.dumps(record, ensure_ascii=False) + "\\n"``: one transcript line."""
-    return _ENCODER.encode(record) + "\n"
-
-
-def json_str(text: Optional[str]) -> str:
-    """A string (or None) as ``json.dumps(..., ensure_ascii=False)`` writes it."""
-    return "null" if text is None else encode_basestring(text)
-
-
-def json_float(x: float) -> str:
-    """A float as ``json.dumps`` writes it (``repr``; ``NaN``, ``Infinity``, ``-Infinity``)."""
-    if x != x:
-        return "NaN"
-    if x in (math.inf, -math.inf):
-        return "Infinity" if x > 0 else "-Infinity"
-    return float.__repr__(x)
-
-
-class PromptEncoder:
-    """Each prompt's JSON text (UTF-8 bytes, as in :func:`json_line`) and :func:`prompt_hash`,
-    fast for prompts that start with ``prefix``: the prefix's SHA-256 state and escaped bytes
-    are computed once (both are streaming: text ``prefix + rest`` is the prefix's part
-    followed by the rest's), and the rest is usually ASCII, cheap to encode (the edge
-    prompts' ``[Role]`` line holds "α", which makes the whole string a wider kind)."""
-
-    def __init__(self, prefix: str):
-        self.prefix, self._n = prefix, len(prefix)
-        self._sha = hashlib.sha256(prefix.encode("utf-8"))
-        self._json_prefix = encode_basestring(prefix)[:-1].encode("utf-8")  # opening quote, no closing one
-
-    def __call__(self, prompt: str) -> tuple[bytes, str]:
-        """``(json_str(prompt) as UTF-8, prompt_hash(prompt))``."""
-        if not prompt.startswith(self.prefix):
-            return encode_basestring(prompt).encode("utf-8"), prompt_hash(prompt)
-        rest = prompt[self._n:]
-        h = self._sha.copy()
-        h.update(rest.encode("utf-8"))
-        return self._json_prefix + encode_basestring(rest)[1:].encode("utf-8"), h.hexdigest()
-
-    def plain_body(self, body: str) -> tuple[bytes, str]:
-        """What ``self(prefix + body)`` returns, for a ``body`` the caller knows is plain
-        (:func:`.prompts.is_plain`: printable ASCII but ``"`` and ``\\``, and newlines), whose
-        JSON is itself with ``\\n`` for each newline: no escaping pass."""
-        rest, sha = self.plain_body_rest(body)
-        return self._json_prefix + rest + b'"', sha.decode("ascii")
-
-    @property
-    def json_prefix(self) -> bytes:
-        """The JSON text of ``prefix`` as UTF-8: the opening quote, no closing one."""
-        return self._json_prefix
-
-    def plain_body_rest(self, body: str) -> tuple[bytes, bytes]:
-        """:meth:`plain_body` in parts: the JSON after :attr:`json_prefix` (without the closing
-        quote: the next chunk of a transcript line opens with it) and the hex digest as ASCII
-        bytes (a transcript line takes both as chunks)."""
-        rests, shas = self.plain_body_rests((body,))
-        return rests[0], shas[0]
-
-    def plain_body_rests(self, bodies) -> tuple[list[bytes], list[bytes]]:
-        """:meth:`plain_body_rest` of every body, in order, as two lists ``(rests, digests)``
-        (one call for a tick's batch; the lines take each as a column)."""
-        rests, shas, sha_copy = [], [], self._sha.copy
-        for body in bodies:
-            raw = body.encode("ascii")
-            h = sha_copy()
-            h.update(raw)
-            rests.append(raw.replace(b"\n", b"\\n"))
-            shas.append(hexlify(h.digest()))
-        return rests, shas
 
 
 def _clean(x):
@@ -224,7 +141,6 @@ class TranscriptWriter:
         self._fh = None
         self._bytes = 0  # length of the active file [bytes]
         self._segments = 0  # rotated segments before the active file
-        self._deferred: list = []  # makers of deferred lines, oldest first (defer_lines)
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._fh = open(self.path, "ab", buffering=_BUFFER_BYTES)
@@ -241,8 +157,6 @@ class TranscriptWriter:
 
     def write(self, record: dict, flush: bool = True) -> None:
         rec = record if self.fast else {k: _clean(v) for k, v in record.items()}
-        if self._deferred:
-            self._write_deferred()
         if self._fh is not None:
             line = json_line(rec).encode("utf-8")
             self._fh.write(line)
@@ -259,26 +173,10 @@ class TranscriptWriter:
         concatenation is each record's :func:`json_line` as UTF-8, newline included; needed when
         :attr:`has_file`) and ``records`` the dicts (needed when ``keep``). No clean-up pass (as ``fast``)."""
         n = count if count is not None else len(records if records is not None else lines)  # one chunk a line
-        if self._deferred:
-            self._write_deferred()
         self._append(lines)
         if self.keep:
             self.records.extend(records)
         self.count += n
-
-    def defer_lines(self, make_lines: Callable[[], Sequence[bytes]], count: int) -> None:
-        """:meth:`write_lines` of ``count`` records whose lines ``make_lines()`` makes when anything
-        else is written, or at :meth:`flush`, :meth:`position` or :meth:`close` (in the order
-        deferred, before what comes after). File-only writers (``keep`` off); counted now."""
-        if self.keep or self._fh is None:
-            raise ValueError("defer_lines is for a writer with a file that keeps no records in memory")
-        self._deferred.append(make_lines)
-        self.count += int(count)
-
-    def _write_deferred(self) -> None:
-        pending, self._deferred = self._deferred, []
-        for make_lines in pending:
-            self._append(make_lines())
 
     def _append(self, lines: Optional[Sequence[bytes]]) -> None:
         """The chunks ``lines`` to the active file (not flushed)."""
@@ -298,8 +196,6 @@ class TranscriptWriter:
         """Flush, and rotate the active file when it has reached ``segment_bytes`` (whole records only)."""
         if self._fh is None:
             return
-        if self._deferred:
-            self._write_deferred()
         self._fh.flush()
         if self.segment_bytes and self._bytes >= self.segment_bytes:
             self.rotate()
@@ -346,8 +242,6 @@ class TranscriptWriter:
 
     def close(self) -> None:
         if self._fh is not None:
-            if self._deferred:
-                self._write_deferred()
             self._fh.close()
             self._fh = None
         self.wait_compression()

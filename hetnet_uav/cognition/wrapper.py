@@ -27,7 +27,6 @@ import logging
 import math
 import time
 import uuid
-from itertools import chain, repeat
 from pathlib import Path
 from typing import Any, Optional
 
@@ -37,26 +36,11 @@ from .backends import make_backend
 from .backends.base import Request, RequestBatch
 from .edge_agent import EdgeAgents
 from .haps_controller import HapsController
-from .kernels import flights_end_kernel
 from .prompts import DIRECTIVES, EDGE_ROLE_LINE
-from .scheduler import (
-    BackgroundLoop,
-    BatchResolution,
-    CallScheduler,
-    CircuitBreaker,
-    Resolution,
-    interval_steps,
-)
-from .transcript import (
-    SEGMENT_BYTES,
-    TRANSCRIPT_NAME,
-    PromptEncoder,
-    TranscriptWriter,
-    json_float,
-    json_line,
-    json_str,
-    prompt_hash,
-)
+from .records import BatchEncoder, record
+from .scheduler import BackgroundLoop, BatchResolution, CallScheduler, CircuitBreaker, Resolution
+from .scheduler import interval_steps
+from .transcript import SEGMENT_BYTES, TRANSCRIPT_NAME, TranscriptWriter
 
 FAILURE_OUTCOMES = ("error", "late_dropped", "timeout")
 log = logging.getLogger("hetnet_uav.cognition")
@@ -80,8 +64,6 @@ class CognitiveSwarmEnv:
         # parse_weights' weights are on the simplex: the core env writes them unchecked
         self._write_parsed_weights = getattr(env, "set_parsed_weights", env.set_weights)
         self.batch_calls = bool(batch_calls)
-        self._answer_json: dict[str, tuple] = {}  # answer text -> (parse, JSON of answer / parsed / outcome / failure)
-        self._edge_prompt_json = PromptEncoder(EDGE_ROLE_LINE)  # the edge bodies follow it
         c = cfg.cognition
         self.edge_on, self.haps_on = bool(cfg.method.edge_llm), bool(cfg.method.haps_llm)
         self.num_uavs = int(env.num_uavs)
@@ -95,19 +77,17 @@ class CognitiveSwarmEnv:
         self.haps_backend = (haps_backend or make_backend(cfg.llm.haps, "haps", c)) if self.haps_on else None
         if any(b is not None and b.is_async for b in (self.edge_backend, self.haps_backend)):
             self._loop = BackgroundLoop()
-        self.edge_sched = (
-            self._scheduler(self.edge_backend, float(c.t_edge_s), cfg.llm.edge) if self.edge_on else None
-        )
-        self.haps_sched = (
-            self._scheduler(self.haps_backend, float(c.t_cloud_s), cfg.llm.haps) if self.haps_on else None
-        )
+        self.edge_sched = self.haps_sched = None
+        if self.edge_on:
+            self.edge_sched = self._scheduler(self.edge_backend, float(c.t_edge_s), cfg.llm.edge)
+        if self.haps_on:
+            self.haps_sched = self._scheduler(self.haps_backend, float(c.t_cloud_s), cfg.llm.haps)
         self.edge_breaker = self._breaker("edge", self.edge_backend)
         self.haps_breaker = self._breaker("haps", self.haps_backend)
-        path = None
-        if run_dir is not None and bool(c.get("write_transcript", True)):
-            path = Path(run_dir) / TRANSCRIPT_NAME
+        write = run_dir is not None and bool(c.get("write_transcript", True))
         segment_mb = float(c.get("transcript_segment_mb", SEGMENT_BYTES / 2**20) or 0.0)
-        self.transcript = TranscriptWriter(path, fast=True, segment_bytes=int(segment_mb * 2**20), background=True)
+        self.transcript = TranscriptWriter(Path(run_dir) / TRANSCRIPT_NAME if write else None, fast=True,
+                                           segment_bytes=int(segment_mb * 2**20), background=True)
         m = self.num_uavs
         # per-flight LLM counters (emitted with the finished UAV-episode)
         self.flight_calls = np.zeros(m, dtype=np.int64)
@@ -120,23 +100,16 @@ class CognitiveSwarmEnv:
         self._int_start = np.zeros(m, dtype=np.int64)  # step the slot's interval sums started
         self._have_interval = np.zeros(m, dtype=bool)
         self._everyone = np.arange(m)
-        self._caller_json = [f'{u}, "caller_name": "UAV-{u}"'.encode("utf-8") for u in range(m)]  # transcript
+        self._batch_lines = BatchEncoder(EDGE_ROLE_LINE, m)  # the records of batched edge calls
         self._no_crash = np.zeros(m, dtype=bool)
         self._no_crash.flags.writeable = False
         self._haps_reward_sum, self._haps_reward_n = 0.0, 0
         self.haps_macro_reward = math.nan
         self._set_directives(np.zeros(int(env.num_zones), dtype=np.int64))
-        self.totals = {
-            "edge_calls": 0,
-            "edge_failures": 0,
-            "haps_calls": 0,
-            "haps_failures": 0,
-            "discarded": 0,
-            "edge_applied": 0,
-            "haps_applied": 0,
-            "edge_skipped": 0,  # requests not sent: the tier was degraded (circuit breaker)
-            "haps_skipped": 0,
-        }
+        # *_skipped: requests not sent, the tier was degraded (circuit breaker)
+        self.totals = dict.fromkeys(("edge_calls", "edge_failures", "haps_calls", "haps_failures",
+                                     "discarded", "edge_applied", "haps_applied", "edge_skipped",
+                                     "haps_skipped"), 0)
         self.cognition_wall_s = 0.0  # wall time spent in this wrapper outside env.step
         self._flushed_count = 0
         # the α feature of the observation, patched when an answer lands (see module doc)
@@ -150,15 +123,12 @@ class CognitiveSwarmEnv:
     def _breaker(self, tier: str, backend) -> CircuitBreaker:
         """The tier's circuit breaker; only network (asynchronous) backends can hang or fail."""
         c = self.cfg.cognition
-        return CircuitBreaker(
-            tier,
-            failures=int(c.get("breaker_failures", 5)),
-            wait_budget_s=float(c.get("breaker_wait_budget_s", 120.0)),
-            retry_ticks=int(c.get("breaker_retry_ticks", 1)),
-            max_retry_ticks=int(c.get("breaker_max_retry_ticks", 64)),
-            enabled=backend is not None and bool(getattr(backend, "is_async", False)),
-            logger=log,
-        )
+        return CircuitBreaker(tier, failures=int(c.get("breaker_failures", 5)),
+                              wait_budget_s=float(c.get("breaker_wait_budget_s", 120.0)),
+                              retry_ticks=int(c.get("breaker_retry_ticks", 1)),
+                              max_retry_ticks=int(c.get("breaker_max_retry_ticks", 64)),
+                              enabled=backend is not None and bool(getattr(backend, "is_async", False)),
+                              logger=log)
 
     def _scheduler(self, backend, latency_s: float, bcfg) -> CallScheduler:
         c = self.cfg.cognition
@@ -168,9 +138,8 @@ class CognitiveSwarmEnv:
             + float(bcfg.get("retry_backoff_s", 0.5)) * (2**retries)
             + float(c.get("wait_margin_s", 5.0))
         )
-        return CallScheduler(
-            backend, latency_s, self.dt_s, str(c.latency_mode), str(c.on_late), self._loop, budget
-        )
+        return CallScheduler(backend, latency_s, self.dt_s, str(c.latency_mode), str(c.on_late), self._loop,
+                             budget)
 
     # ------------------------------------------------------------------ array API
     def __getattr__(self, name: str) -> Any:  # num_nodes, spaces, split_action, ...
@@ -195,27 +164,19 @@ class CognitiveSwarmEnv:
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Reset the env; outstanding calls are discarded; memory D^m is kept."""
-        obs, info = (
-            self.env.reset(seed=seed, options=options) if options is not None else self.env.reset(seed=seed)
-        )
+        if options is None:
+            obs, info = self.env.reset(seed=seed)
+        else:
+            obs, info = self.env.reset(seed=seed, options=options)
         t0 = time.perf_counter()
-        self.transcript.flush()  # deferred lines name the reset they belong to: made before it changes
         for sched in (self.edge_sched, self.haps_sched):
             if sched is not None:
                 for r in sched.drain(0):
                     r.status = "discarded"
                     self._record(r, None, None)
         m = self.num_uavs
-        for arr in (
-            self.flight_calls,
-            self.flight_failures,
-            self.flight_latency_sum_s,
-            self.flight_latency_n,
-            self._int_reward,
-            self._int_alpha,
-            self._int_start,
-            self._have_interval,
-        ):
+        for arr in (self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n,
+                    self._int_reward, self._int_alpha, self._int_start, self._have_interval):
             arr[...] = 0
         self.edge.memory.abandon_open()
         self._resets += 1
@@ -252,12 +213,6 @@ class CognitiveSwarmEnv:
             ended = self._no_crash  # all False (read-only)
         if self._quiet_step(step):  # 19 of 20 steps: the info keys are the defaults
             info.update(self._quiet_extra)
-        elif self._discards_only(step):  # flights ended with calls outstanding, nothing else due
-            for br in self.edge_sched.resolve_batches(step):
-                self._discard_batch(br)
-            # not flushed here (a system call for ~3 records): they reach the file with the next
-            # tick's or answer's records, a checkpoint's position() or close(), in the same order
-            info.update(self._quiet_extra)  # what _ticks would return here: no call, tick or failure
         else:
             info.update(self._ticks(step, ended))
         if self._applied_idx:
@@ -276,30 +231,18 @@ class CognitiveSwarmEnv:
             ep["llm_mean_latency_s"] = float(self.flight_latency_sum_s[u] / n) if n else None
         if self.edge_sched is not None:
             self.edge_sched.discard(idx)
-        mem = self.edge.memory
-        if flights_end_kernel is not None and (mem.use_numba or not self.edge_on):
-            # one compiled call for the lines below (the first work after the env step: cold caches)
-            flights_end_kernel(
-                np.asarray(idx, dtype=np.int64), int(step), np.asarray(crashed, dtype=bool),
-                float(self.edge.rho_thresh), self._int_reward, self._int_alpha, self._int_start,
-                np.asarray(self.env.weights, dtype=float), bool(self.edge_on), mem._open_slot, mem.weights,
-                mem.outcome, mem.success, mem.valid, mem.usable, self.flight_calls, self.flight_failures,
-                self.flight_latency_sum_s, self.flight_latency_n, self._have_interval,
-            )
-            return
         if self.edge_on:
-            self.edge.close_interval(idx, self._int_reward[idx], crashed, self._mean_alpha(idx, step))
-        for arr in (
-            self.flight_calls,
-            self.flight_failures,
-            self.flight_latency_sum_s,
-            self.flight_latency_n,
-            self._int_reward,
-            self._int_alpha,
-            self._have_interval,
-        ):
+            self._close_intervals(idx, crashed, step)
+        for arr in (self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n,
+                    self._int_reward, self._int_alpha, self._have_interval):
             arr[idx] = 0
         self._int_start[idx] = step
+
+    def _close_intervals(self, idx, crashed: np.ndarray, step: int) -> None:
+        """The edge agents' open experiences of slots ``idx`` end at ``step`` (a tick, or their flights)."""
+        self.edge.memory.close_flights(idx, self._int_reward[idx], self._int_alpha[idx],
+                                       step - self._int_start[idx], np.asarray(self.env.weights)[idx],
+                                       crashed, self.edge.rho_thresh)
 
     def _patch_obs(self, obs) -> None:
         """Write newly applied weights into the α feature of the observation just returned."""
@@ -308,28 +251,6 @@ class CognitiveSwarmEnv:
                 idx = np.asarray(self._applied_idx, dtype=np.int64)
                 obs[idx, self._alpha_slice] = np.asarray(self.env.weights)[idx]
             self._applied_idx = []
-
-    def _mean_alpha(self, idx, step: int) -> np.ndarray:
-        """Time-averaged α (k, 3) of slots ``idx`` since their interval started (None: all)."""
-        start = self._int_start if idx is None else self._int_start[idx]
-        total = self._int_alpha if idx is None else self._int_alpha[idx]
-        steps = step - start
-        if idx is not None and len(steps) <= 8:  # a few flights ended: per row, no array passes
-            w = None
-            a = np.empty((len(steps), 3))
-            for r, n in enumerate(steps.tolist()):
-                if n > 0:
-                    a[r] = total[r] / n
-                else:  # nothing accumulated yet: the weights in force
-                    w = np.asarray(self.env.weights) if w is None else w
-                    a[r] = w[idx[r]]
-            return a
-        a = total / np.maximum(steps, 1)[:, None]
-        empty = steps == 0
-        if np.count_nonzero(empty):  # nothing accumulated yet: the weights in force
-            w = np.asarray(self.env.weights)
-            a[empty] = (w if idx is None else w[np.asarray(idx)])[empty]
-        return a
 
     def _quiet_step(self, step: int) -> bool:
         """No tick and no answer to decide at ``step``: the info keys are the defaults."""
@@ -340,22 +261,6 @@ class CognitiveSwarmEnv:
             and not (self.haps_sched is not None and self.haps_sched.has_work(step))
         )
 
-    def _discards_only(self, step: int) -> bool:
-        """At ``step`` only batched calls of ended flights are to be discarded (no tick, no
-        answer due, no per-call ticket): :meth:`_ticks` would do nothing else."""
-        return (
-            self.edge_sched is not None
-            and step % self.n_llm != 0
-            and step % self.n_haps != 0
-            and not (self.haps_sched is not None and self.haps_sched.has_work(step))
-            and self.edge_sched.stale_batches_only(step)
-        )
-
-    def _flush_transcript(self) -> None:
-        if self.transcript.count != self._flushed_count:
-            self.transcript.flush()
-            self._flushed_count = self.transcript.count
-
     def _set_directives(self, codes) -> None:
         d = np.array(codes, dtype=np.int64)
         d.flags.writeable = False
@@ -364,14 +269,9 @@ class CognitiveSwarmEnv:
 
     def _refresh_quiet(self) -> None:
         """The info keys of a quiet step (see :meth:`_quiet_step`), rebuilt when they change."""
-        self._quiet_extra = {
-            "llm_edge_calls": 0,
-            "llm_haps_calls": 0,
-            "haps_macro_step": False,
-            "haps_macro_reward": self.haps_macro_reward,
-            "haps_directives": self.haps_directives,
-            "llm_failures_step": 0,
-        }
+        self._quiet_extra = dict(llm_edge_calls=0, llm_haps_calls=0, haps_macro_step=False,
+                                 haps_macro_reward=self.haps_macro_reward, haps_directives=self.haps_directives,
+                                 llm_failures_step=0)
 
     def _ticks(self, step: int, ended: np.ndarray) -> dict:
         extra: dict[str, Any] = {"llm_edge_calls": 0, "llm_haps_calls": 0, "haps_macro_step": False}
@@ -379,34 +279,10 @@ class CognitiveSwarmEnv:
         if step % self.n_llm == 0:
             if step > 0 and self.edge_on:
                 # crashed flights closed their experience when they ended: no crash in these intervals
-                self.edge.close_interval(
-                    self._everyone,
-                    self._int_reward,
-                    self._no_crash,
-                    self._mean_alpha(None, step),
-                )
+                self._close_intervals(self._everyone, self._no_crash, step)
                 self._have_interval = ~np.asarray(ended, dtype=bool) & (step - self._int_start >= self.n_llm)
-            snap = self.env.snapshot() if self.edge_on else None
             if self.edge_on:
-                busy = self.edge_sched.busy_mask(self.num_uavs)
-                tick = self.edge.tick(snap, self._int_reward, self._have_interval, busy)
-                n_send = self.edge_breaker.allowance(int(tick.idx.size))  # degraded: fewer or none
-                if n_send < tick.idx.size:
-                    self.totals["edge_skipped"] += int(tick.idx.size) - n_send
-                if n_send:
-                    t_s = step * self.dt_s
-                    send_idx = tick.idx[:n_send]
-                    bodies = None if tick.bodies is None else tick.bodies[:n_send]
-                    reqs = RequestBatch("edge", send_idx.tolist(), tick.prompts[:n_send], t_s, bodies=bodies)
-                    if self.batch_calls and self.edge_sched.batchable:
-                        b = self.edge_sched.submit_batch(reqs, step)
-                        if bodies is not None and self.transcript.has_file:  # the records' prompt parts, now
-                            b.prompt_parts = self._edge_prompt_json.plain_body_rests(bodies)
-                    else:
-                        self.edge_sched.submit(list(reqs), step)
-                    self.flight_calls[send_idx] += 1
-                    self.totals["edge_calls"] += len(reqs)
-                    extra["llm_edge_calls"] = len(reqs)
+                extra["llm_edge_calls"] = self._edge_tick(step)
             self._int_reward[:] = 0.0
             self._int_alpha[:] = 0.0
             self._int_start[:] = step
@@ -434,334 +310,136 @@ class CognitiveSwarmEnv:
         if self.haps_sched is not None:
             self.haps_sched.fast_fail = self.haps_breaker.state == "open"
             self._apply_haps(self.haps_sched.resolve(step))
-        self._flush_transcript()
+        if self.transcript.count != self._flushed_count:  # the step's records reach the file together
+            self.transcript.flush()
+            self._flushed_count = self.transcript.count
         extra["haps_macro_reward"] = self.haps_macro_reward
         extra["haps_directives"] = self.haps_directives
         self._refresh_quiet()
-        extra["llm_failures_step"] = (
-            self.totals["edge_failures"] + self.totals["haps_failures"] - fails_before
-        )
+        fails_after = self.totals["edge_failures"] + self.totals["haps_failures"]
+        extra["llm_failures_step"] = fails_after - fails_before
         return extra
 
-    def _feed_breaker(self, breaker: CircuitBreaker, outcomes: list) -> None:
-        """Tell the tier's breaker how a batch of resolved calls went: (ok, resolution, outcome) each."""
-        if not outcomes:
-            return
-        fails = [(r, o) for ok, r, o in outcomes if not ok]
-        self._feed_breaker_counts(breaker, len(outcomes) - len(fails), fails)
+    def _edge_tick(self, step: int) -> int:
+        """The edge agents whose reflection triggers at this T_LLM tick are prompted (all at once);
+        returns the number of calls sent."""
+        busy = self.edge_sched.busy_mask(self.num_uavs)
+        tick = self.edge.tick(self.env.snapshot(), self._int_reward, self._have_interval, busy)
+        n_send = self.edge_breaker.allowance(int(tick.idx.size))  # degraded: fewer or none
+        self.totals["edge_skipped"] += int(tick.idx.size) - n_send
+        if not n_send:
+            return 0
+        send_idx = tick.idx[:n_send]
+        bodies = None if tick.bodies is None else tick.bodies[:n_send]
+        reqs = RequestBatch("edge", send_idx.tolist(), tick.prompts[:n_send], step * self.dt_s, bodies=bodies)
+        if self.batch_calls and self.edge_sched.batchable:
+            self.edge_sched.submit_batch(reqs, step)
+        else:
+            self.edge_sched.submit(list(reqs), step)
+        self.flight_calls[send_idx] += 1
+        self.totals["edge_calls"] += len(reqs)
+        return len(reqs)
 
-    @staticmethod
-    def _feed_breaker_counts(breaker: CircuitBreaker, successes: int, fails: list) -> None:
-        """:meth:`_feed_breaker` from the number of successes and the failed (resolution, outcome) pairs."""
-        if not breaker.enabled or (successes == 0 and not fails):
-            return
-        now = time.perf_counter()
-        wall = max((now - r.ticket.submit_wall_s for r, _ in fails), default=0.0)
-        reason = ""
-        if fails:
-            r, o = fails[-1]
-            reason = (r.completion.error if r.completion is not None and r.completion.error else None) or o
-        breaker.record(successes, len(fails), wall, reason)
+    def _edge_parse(self, status: str, c) -> tuple:
+        """``(outcome, parsed weights (3,) or None)`` of an edge call with scheduler ``status``
+        and completion ``c`` (None: no answer)."""
+        if status == "apply" and c is not None and c.text is not None:
+            p = self.edge.parse(c.text)
+            return p.status, (tuple(float(x) for x in p.weights) if p.ok else None)
+        return ("error" if status == "apply" else status), None
+
+    def _edge_failed(self, u: int, r: Resolution, outcome: str) -> None:
+        self.flight_failures[u] += 1
+        self.totals["edge_failures"] += 1
+        self._warn_failure("edge", r, outcome)
+
+    def _apply_weights(self, idx: list, weights: list) -> None:
+        if idx:
+            self._write_parsed_weights(np.asarray(weights), np.asarray(idx, dtype=np.int64))
+            self._applied_idx.extend(idx)
+            self.totals["edge_applied"] += len(idx)
 
     def _apply_edge(self, resolutions: list[Resolution]) -> None:
-        if not resolutions:
-            return
-        ok_idx, ok_w = [], []
-        outcomes = []
+        """Parse, count, apply and record per-call edge resolutions."""
+        ok_idx, ok_w, successes, fails = [], [], 0, []
         for r in resolutions:
             u = r.ticket.request.caller
             if r.status == "discarded":
                 self.totals["discarded"] += 1
                 self._record(r, None, None)
                 continue
-            parsed = None
-            if r.status == "apply" and r.completion is not None and r.completion.text is not None:
-                p = self.edge.parse(r.completion.text)
-                outcome = p.status
-                if p.ok:
-                    parsed = p.weights
-                    ok_idx.append(u)
-                    ok_w.append(p.weights)
-            elif r.status == "apply":
-                outcome = "error"
+            outcome, parsed = self._edge_parse(r.status, r.completion)
+            if parsed is None:
+                fails.append((r, outcome))
+                self._edge_failed(u, r, outcome)
             else:
-                outcome = r.status
-            failed = parsed is None
-            outcomes.append((not failed, r, outcome))
-            if failed:
-                self.flight_failures[u] += 1
-                self.totals["edge_failures"] += 1
-                self._warn_failure("edge", r, outcome)
+                successes += 1
+                ok_idx.append(u)
+                ok_w.append(parsed)
             if r.status == "apply":
                 self.flight_latency_sum_s[u] += (r.step - r.ticket.request_step) * self.dt_s
                 self.flight_latency_n[u] += 1
-            self._record(r, outcome, None if parsed is None else [float(x) for x in parsed])
-        self._feed_breaker(self.edge_breaker, outcomes)
-        if ok_idx:
-            self._write_parsed_weights(np.asarray(ok_w), np.asarray(ok_idx, dtype=np.int64))
-            self._applied_idx.extend(ok_idx)
-            self.totals["edge_applied"] += len(ok_idx)
-
-    def _answer_info(self, text: str) -> tuple:
-        """(parse, JSON text of ``answer``, ``parsed``, ``outcome``, ``failure``) of an edge answer
-        as its record holds them (cached: answers repeat)."""
-        info = self._answer_json.get(text)
-        if info is None:
-            p = self.edge.parse(text)
-            parsed = "null" if p.weights is None else "[" + ", ".join(json_float(float(x)) for x in p.weights) + "]"
-            info = (p, json_str(text), parsed, json_str(p.status), "false" if p.ok else "true")
-            if len(self._answer_json) >= 4096:
-                self._answer_json.clear()
-            self._answer_json[text] = info
-        return info
-
-    def _discard_batch(self, br: BatchResolution) -> None:
-        """:meth:`_apply_edge_batch` for calls of one batch that are all discarded (flights ended
-        between ticks). To a file-only transcript their lines are deferred: made with the next
-        write (or flush), where the code and the batch are warm, instead of on a step of their own."""
-        if not (self.transcript.has_file and not self.transcript.keep and br.pos.size):
-            self._apply_edge_batch(br)
-            return
-        self.totals["discarded"] += int(br.pos.size)
-        self.transcript.defer_lines(lambda: self._discarded_lines(br), int(br.pos.size))
-
-    def _discarded_lines(self, br: BatchResolution) -> list:
-        """The transcript lines (chunks) of the discarded calls ``br``."""
-        b, lines = br.batch, []
-        line_of = self._batch_line_maker(b, br.step)
-        comps = b.completions
-        for i in br.pos.tolist():
-            line_of(i, comps[i], None, lines, True)
-        return lines
+            self._record(r, outcome, parsed)
+        self.edge_breaker.record_resolved(successes, fails)
+        self._apply_weights(ok_idx, ok_w)
 
     def _apply_edge_batch(self, br: BatchResolution) -> None:
-        """:meth:`_apply_edge` for the calls of one batch decided at ``br.step``: the same counters,
-        weights (one ``env.set_parsed_weights``) and records, in submission order (one write)."""
+        """:meth:`_apply_edge` for calls ``br.pos`` of one batch decided at ``br.step``: equal
+        answers are parsed once; records in submission order, one write."""
         b, step = br.batch, br.step
         pos, disc = br.pos.tolist(), br.discarded.tolist()
-        lines = [] if self.transcript.has_file else None
-        dicts = [] if self.transcript.keep else None
-        line_of = self._batch_line_maker(b, step) if lines is not None and pos else None
-        if all(disc):  # flights that ended with their calls outstanding: their records only
-            for i in pos:
-                if line_of is not None:
-                    line_of(i, b.completions[i], None, lines, True)
-                if dicts is not None:
-                    r = self._batch_resolution(b, i, "discarded", step)
-                    dicts.append(self._record_dict(r, None, None))
-            self.totals["discarded"] += len(pos)
-            self.transcript.write_lines(lines, dicts, count=len(pos))
-            return
-        # the common case, records to the file only and plain prompt bodies: the lines by columns
-        plain = line_of.plain if line_of is not None and dicts is None else None
-        if plain is not None:
-            rows, by_completion, ok_w, lines = self._plain_batch_lines(b, pos, disc, plain, line_of)
-        else:
-            rows, by_completion, ok_w = self._batch_rows(b, pos, disc, line_of, lines, dicts, step)
-        comps = b.completions
-        row_of = np.asarray(rows, dtype=np.int64).reshape(len(pos))
-        self.totals["discarded"] += int(np.count_nonzero(row_of == -2))
-        applied_pos = br.pos[row_of != -2]
-        failed = np.flatnonzero(row_of == -1).tolist()
-        fails = [(pos[j], b.requests.callers[pos[j]], by_completion[id(comps[pos[j]])][3]) for j in failed]
-        self._count_batch_failures(b, step, fails, int(applied_pos.size) - len(fails))
-        if applied_pos.size:
-            applied = b.callers[applied_pos]
+        callers = [b.requests.callers[i] for i in pos]
+        answers, answer_of, kind = [], [], {}  # distinct (completion, outcome, parsed); each call's
+        for i in pos:
+            c = b.completions[i]
+            key = (c.text, c.error, c.attempts)
+            k = kind.get(key)
+            if k is None:
+                k = kind[key] = len(answers)
+                answers.append((c, *self._edge_parse("apply", c)))
+            answer_of.append(k)
+        ok_idx, ok_w, successes, fails = [], [], 0, []
+        for i, u, k, d in zip(pos, callers, answer_of, disc):
+            if d:
+                continue
+            c, outcome, parsed = answers[k]
+            if parsed is None:
+                r = Resolution(b.ticket(i), c, "apply", step)
+                fails.append((r, outcome))
+                self._edge_failed(u, r, outcome)
+            else:
+                successes += 1
+                ok_idx.append(u)
+                ok_w.append(parsed)
+        n_disc = sum(disc)
+        self.totals["discarded"] += n_disc
+        self.edge_breaker.record_resolved(successes, fails)
+        if n_disc < len(pos):
+            applied = [u for u, d in zip(callers, disc) if not d]
             np.add.at(self.flight_latency_sum_s, applied, (step - b.request_step) * self.dt_s)
             np.add.at(self.flight_latency_n, applied, 1)
-        self.transcript.write_lines(lines, dicts, count=len(pos))
-        ok = row_of >= 0
-        if ok_w:
-            ok_idx = b.callers[br.pos[ok]]
-            self._write_parsed_weights(np.asarray(ok_w)[row_of[ok]], ok_idx)
-            self._applied_idx.extend(ok_idx.tolist())
-            self.totals["edge_applied"] += int(ok_idx.size)
+        self._record_batch(b, step, pos, callers, answers, answer_of, disc)
+        self._apply_weights(ok_idx, ok_w)
 
-    def _known(self, c, ok_w: list) -> tuple:
-        """(answer info, parse, row in ``ok_w`` or -1, failure or None) of one completion; a
-        parse with weights appends them to ``ok_w``."""
-        text = c.text
-        if text is None:
-            return (None, None, -1, "error")
-        info = self._answer_json.get(text) or self._answer_info(text)
-        p = info[0]
-        if p.weights is not None:
-            ok_w.append(p.weights)
-            return (info, p, len(ok_w) - 1, None)
-        return (info, p, -1, p.status)
-
-    def _batch_rows(self, b, pos: list, disc: list, line_of, lines, dicts, step: int) -> tuple:
-        """Call by call: ``(rows, by_completion, ok_w)`` of the calls ``pos`` of batch ``b``
-        (row of each call's weights in ``ok_w``, -1 failed, -2 discarded; ``id(completion) ->``
-        :meth:`_known`), their lines appended to ``lines`` and their dicts to ``dicts``."""
-        rows: list = []
-        ok_w: list = []  # the distinct applied weights
-        by_completion: dict = {}  # equal answers often share one completion (b holds them)
-        comps = b.completions
-        for i, discarded in zip(pos, disc):
-            c = comps[i]
-            if discarded:
-                rows.append(-2)
-                if line_of is not None:
-                    line_of(i, c, None, lines, True)
-                if dicts is not None:
-                    r = self._batch_resolution(b, i, "discarded", step)
-                    dicts.append(self._record_dict(r, None, None))
-                continue
-            known = by_completion.get(id(c))
-            if known is None:
-                known = by_completion[id(c)] = self._known(c, ok_w)
-            info, p, row, _ = known
-            rows.append(row)
-            if line_of is not None:
-                line_of(i, c, info, lines)
-            if dicts is not None:
-                parsed = None if p is None or p.weights is None else [float(x) for x in p.weights]
-                outcome = "error" if p is None else p.status
-                dicts.append(self._record_dict(self._batch_resolution(b, i, "apply", step), outcome, parsed))
-        return rows, by_completion, ok_w
-
-    def _plain_batch_lines(self, b, pos: list, disc: list, plain: tuple, line_of) -> tuple:
-        """:meth:`_batch_rows` for a batch of plain prompt bodies with records to the file only,
-        by columns: each of the seven chunks of the lines is one list built by C-level
-        ``map``/``zip`` (no Python step per call), the calls' answers looked up once per
-        distinct completion. Returns ``(rows, by_completion, ok_w, lines)``."""
-        head, who, n_who, mid_p, plain_rests, sha_key, bodies, answer_tail = plain
-        if b.prompt_parts is None:
-            b.prompt_parts = plain_rests(bodies)  # (JSON rests, digests) of every call, once
-        rests, shas = b.prompt_parts
-        n = len(pos)
-        if n == len(rests):  # every call of the batch (pos ascends)
-            cs, rests_sel, shas_sel, callers = b.completions, rests, shas, b.requests.callers
-        else:
-            cs = list(map(b.completions.__getitem__, pos))
-            rests_sel, shas_sel = list(map(rests.__getitem__, pos)), list(map(shas.__getitem__, pos))
-            callers = list(map(b.requests.callers.__getitem__, pos))
-        ids = list(map(id, cs))
-        by_completion: dict = {}  # id(completion) -> _known(...)
-        ok_w: list = []
-        row_of: dict = {}
-        tail_of: dict = {}
-        for cid, c in dict(zip(ids, cs)).items():  # the distinct completions (few: answers repeat)
-            known = by_completion[cid] = self._known(c, ok_w)
-            row_of[cid], tail_of[cid] = known[2], answer_tail(c, known[0], False)
-        rows = list(map(row_of.__getitem__, ids))
-        tails = list(map(tail_of.__getitem__, ids))
-        mids = [mid_p] * n
-        if any(disc):  # flights that ended after this tick: their own middle and tail
-            discarded_tail: dict = {}
-            for j in [j for j, d in enumerate(disc) if d]:
-                rows[j] = -2
-                mids[j] = line_of.mid_discarded
-                c = cs[j]
-                t = discarded_tail.get(id(c))
-                if t is None:
-                    t = discarded_tail[id(c)] = answer_tail(c, None, True)
-                tails[j] = t
-        if n and b.callers.min() >= 0 and b.callers.max() < n_who:  # all in the per-UAV table
-            whos = list(map(who.__getitem__, callers))
-        else:
-            whos = [who[u] if 0 <= u < n_who else line_of.who(u) for u in callers]
-        lines = list(chain.from_iterable(zip(repeat(head, n), whos, mids, rests_sel, repeat(sha_key, n),
-                                             shas_sel, tails)))
-        return rows, by_completion, ok_w, lines
-
-    @staticmethod
-    def _batch_resolution(b, i: int, status: str, step: int) -> Resolution:
-        """Call ``i`` of batch ``b`` as a per-call :class:`Resolution` (the rare paths, and in-memory records)."""
-        t = b.ticket(i)
-        return Resolution(t, t.completion, status, step)
-
-    def _count_batch_failures(self, b, step: int, fails: list, successes: int) -> None:
-        """Failure counters, warnings and the breaker for a batch's failed calls ``(pos, caller, outcome)``."""
-        failed = []
-        for i, u, outcome in fails:
-            self.flight_failures[u] += 1
-            self.totals["edge_failures"] += 1
-            r = self._batch_resolution(b, i, "apply", step)
-            self._warn_failure("edge", r, outcome)
-            failed.append((r, outcome))
-        self._feed_breaker_counts(self.edge_breaker, successes, failed)
-
-    def _batch_line_maker(self, b, step: int):
-        """``line(i, completion, answer_info, out, discarded=False)``: appends to ``out`` the
-        transcript line of call ``i`` of batch ``b`` decided at ``step`` (the UTF-8 of
-        ``json_line(self._record_dict(...))``, applied or discarded) in seven chunks, joined by
-        the one write. What only the caller or only the answer decides is encoded once: per
-        UAV for the run, per completion (equal answers share one) for the batch.
-
-        ``line.who(u)``: the caller chunk of a slot outside the per-UAV table; ``line.plain``:
-        when the batch carries plain prompt bodies, the parts of an applied call's line
-        ``(head, caller table, its length, fields before the prompt, the batch's body encoder, hash key,
-        bodies, answer_tail)`` for :meth:`_apply_edge_batch` to build it inline, else None."""
-        enc = json_line  # constants through the encoder itself
-        consts = b.line_consts
-        if consts is None:  # what no step changes, once per batch (its flights end over several steps)
-            backend = self.edge_backend
-            head = (f'{{"session": {json_str(self.session)}, "reset": {int(self._resets)}, '
-                    f'"tier": {json_str("edge")}, "caller": ').encode("utf-8")
-            t = json_float(round(float(b.requests.sim_time_s), 9))
-            wall = json_float(round(float(b.wall_latency_s), 6))
-            backend_model = (f'"backend": {enc(getattr(backend, "name", None))[:-1]}, '
-                             f'"model": {enc(getattr(backend, "model", None))[:-1]}, "attempts": ')
-            consts = b.line_consts = (head, t, wall, backend_model, {})
-        head, t, wall, backend_model, discarded_tails = consts  # id(completion) -> a discarded call's tail
-        mid = f', "sim_time_s": {t}, "request_step": {b.request_step}, "resolved_step": {step}, '
-        mid_applied = (mid + f'"applied_step": {step}, "prompt": ').encode("utf-8")
-        mid_discarded = (mid + '"applied_step": null, "prompt": ').encode("utf-8")
-        sim_latency = json_float(round(float((step - b.request_step) * self.dt_s), 9))
-        callers, prompts, encode_prompt = b.requests.callers, b.requests.prompts, self._edge_prompt_json
+    def _record_batch(self, b, step: int, pos: list, callers: list, answers: list, answer_of: list,
+                      disc: list) -> None:
+        """The records of calls ``pos`` of batch ``b`` (see :meth:`_apply_edge_batch`)."""
+        if self.transcript.keep:  # records kept in memory (tests): one dict each, the reference
+            for i, k, d in zip(pos, answer_of, disc):
+                _, outcome, parsed = answers[k]
+                t = b.ticket(i)
+                self._record(Resolution(t, t.completion, "discarded" if d else "apply", step),
+                             None if d else outcome, None if d else parsed)
+            return
         bodies = b.requests.bodies
-        caller_json = self._caller_json
-        tails: dict = {}  # id(completion) -> an applied call's bytes after the hash (b holds the completions)
-        sha_key = b', "prompt_sha256": "'
-        quote_sha_key = b'"' + sha_key  # after a plain body's rest, which leaves the prompt's string open
-
-        def answer_tail(c, info, discarded: bool) -> bytes:
-            if discarded:
-                answer, parsed, outcome, failure = json_str(c.text), "null", '"discarded"', "false"
-            elif info is None:  # no answer text: an error
-                answer, parsed, outcome, failure = "null", "null", '"error"', "true"
-            else:
-                _, answer, parsed, outcome, failure = info
-            attempts = c.attempts if type(c.attempts) is int else enc(c.attempts)[:-1]
-            return (
-                f'", "answer": {answer}, "error": {json_str(c.error)}, "parsed": {parsed}, '
-                f'"outcome": {outcome}, "failure": {failure}, "wall_latency_s": {wall}, '
-                f'"sim_latency_s": {"null" if discarded else sim_latency}, {backend_model}{attempts}}}\n'
-            ).encode("utf-8")
-
-        def who_other(u: int) -> bytes:
-            return (f'{u}, "caller_name": "HAPS"' if u < 0 else f'{u}, "caller_name": "UAV-{u}"').encode("utf-8")
-
-        def line(i: int, c, info, out: list, discarded: bool = False) -> None:
-            u = callers[i]
-            known = discarded_tails if discarded else tails  # a discarded tail names no step
-            tail = known.get(id(c))
-            if tail is None:
-                tail = known[id(c)] = answer_tail(c, info, discarded)
-            who = caller_json[u] if 0 <= u < len(caller_json) else who_other(u)
-            # chunks, not concatenations: the one write joins them (each concatenation copies the line so far)
-            if bodies is not None:  # the role line and a plain body: no escaping pass
-                rest, sha = plain_rest(bodies[i]) if b.prompt_parts is None else (b.prompt_parts[0][i],
-                                                                                  b.prompt_parts[1][i])
-                mid_p = mid_discarded_p if discarded else mid_applied_p
-                out += (head, who, mid_p, rest, quote_sha_key, sha, tail)
-            else:
-                prompt_json, sha = encode_prompt(prompts[i])
-                out += (head, who, mid_discarded if discarded else mid_applied, prompt_json, sha_key,
-                        sha.encode("ascii"), tail)
-
-        line.who, line.plain, line.mid_discarded = who_other, None, None
-        if bodies is not None:  # the prompt's JSON opens with the role line's: one chunk with the fields before it
-            plain_rest, json_role = encode_prompt.plain_body_rest, encode_prompt.json_prefix
-            plain_rests = encode_prompt.plain_body_rests
-            mid_applied_p, mid_discarded_p = mid_applied + json_role, mid_discarded + json_role
-            line.mid_discarded = mid_discarded_p
-            # what an applied call's line is made of (the caller inlines it): see line()
-            line.plain = (head, caller_json, len(caller_json), mid_applied_p, plain_rests, quote_sha_key,
-                          bodies, answer_tail)
-        return line
+        if bodies is None:
+            groups = self._batch_lines.prompt_groups([b.requests.prompts[i] for i in pos])
+        else:
+            groups = self._batch_lines.prompt_groups(None, [bodies[i] for i in pos])
+        lines = self._batch_lines.lines(self.session, self._resets, callers, groups, b.request_step, step,
+                                        b.requests.sim_time_s, b.wall_latency_s, self.dt_s, self.edge_backend,
+                                        answers, answer_of, disc)
+        self.transcript.write_lines(lines, count=len(pos))
 
     def _warn_failure(self, tier: str, r: Resolution, outcome: str) -> None:
         """Log the 1st, 10th, 100th, ... failure of a tier (the run goes on, counting them)."""
@@ -771,16 +449,9 @@ class CognitiveSwarmEnv:
             detail = (c.error if c is not None and c.error else None) or outcome
             text = "" if c is None or c.text is None else f"; answer {c.text[:80]!r}"
             action = "the UAV keeps its last valid weights" if tier == "edge" else "all zones Idle"
-            log.warning(
-                "llm.%s: failure #%d (%s%s): %s. Check llm.%s.base_url and llm.%s.model if this repeats.",
-                tier,
-                n,
-                detail,
-                text,
-                action,
-                tier,
-                tier,
-            )
+            log.warning("llm.%s: failure #%d (%s%s): %s. Check llm.%s.base_url and llm.%s.model if this "
+                        "repeats.",
+                        tier, n, detail, text, action, tier, tier)
 
     def _apply_haps(self, resolutions: list[Resolution]) -> None:
         for r in resolutions:
@@ -796,7 +467,8 @@ class CognitiveSwarmEnv:
             else:
                 outcome = "error" if r.status == "apply" else r.status
                 codes = None
-            self._feed_breaker(self.haps_breaker, [(codes is not None, r, outcome)])
+            failed = codes is None
+            self.haps_breaker.record_resolved(int(not failed), [(r, outcome)] if failed else [])
             if codes is None:
                 self.totals["haps_failures"] += 1
                 self._warn_failure("haps", r, outcome)
@@ -809,59 +481,23 @@ class CognitiveSwarmEnv:
             self._record(r, outcome, parsed_names)
 
     def _record(self, r: Resolution, outcome: Optional[str], parsed) -> None:
-        self.transcript.write(self._record_dict(r, outcome, parsed), flush=False)  # flushed once per step, see _ticks
-
-    def _record_into(self, r: Resolution, outcome: Optional[str], parsed, lines, dicts) -> None:
-        """The record of ``r`` appended to ``lines`` (encoded) and / or ``dicts`` (either may be None)."""
-        rec = self._record_dict(r, outcome, parsed)
-        if lines is not None:
-            lines.append(json_line(rec).encode("utf-8"))
-        if dicts is not None:
-            dicts.append(rec)
-
-    def _record_dict(self, r: Resolution, outcome: Optional[str], parsed) -> dict:
-        """The transcript record of a decided call (fields: :mod:`.transcript`)."""
-        t, c = r.ticket, r.completion
-        req = t.request
-        backend = self.edge_backend if req.tier == "edge" else self.haps_backend
-        status = outcome if outcome is not None else r.status
-        applied = r.status == "apply"
-        rec = {
-            "session": self.session,
-            "reset": self._resets,
-            "tier": req.tier,
-            "caller": req.caller,
-            "caller_name": "HAPS" if req.caller < 0 else f"UAV-{req.caller}",
-            "sim_time_s": round(float(req.sim_time_s), 9),
-            "request_step": t.request_step,
-            "resolved_step": r.step,
-            "applied_step": r.step if applied else None,
-            "prompt": req.prompt,
-            "prompt_sha256": prompt_hash(req.prompt),
-            "answer": None if c is None else c.text,
-            "error": None if c is None else c.error,
-            "parsed": parsed,
-            "outcome": status,
-            "failure": bool(parsed is None and r.status != "discarded" and r.status != "unresolved"),
-            "wall_latency_s": None if c is None else round(float(c.wall_latency_s), 6),
-            "sim_latency_s": round(float((r.step - t.request_step) * self.dt_s), 9) if applied else None,
-            "backend": getattr(backend, "name", None),
-            "model": getattr(backend, "model", None),
-            "attempts": None if c is None else c.attempts,
-        }
-        if req.tier == "haps":
-            hr = t.extra.get("haps_reward")
-            rec["haps_reward"] = hr if hr is not None and math.isfinite(hr) else None
-        return rec
+        """The transcript record of a decided call (fields: :mod:`.transcript`), flushed with the step's."""
+        t = r.ticket
+        backend = self.edge_backend if t.request.tier == "edge" else self.haps_backend
+        rec = record(self.session, self._resets, t.request, t.request_step, r.step, r.status, r.completion,
+                     outcome, parsed, self.dt_s, backend, t.extra.get("haps_reward"))
+        self.transcript.write(rec, flush=False)
 
     # ------------------------------------------------------------------ reporting
     def tier_stats(self) -> dict:
         """Per tier that is on: ``calls, failures, skipped, degraded`` (times the breaker opened),
         ``recovered`` and ``state``."""
         out = {}
-        for tier, on, br in (("edge", self.edge_on, self.edge_breaker), ("haps", self.haps_on, self.haps_breaker)):
+        for tier, on, br in (("edge", self.edge_on, self.edge_breaker),
+                             ("haps", self.haps_on, self.haps_breaker)):
             if on:
-                out[tier] = {"calls": int(self.totals[f"{tier}_calls"]), "failures": int(self.totals[f"{tier}_failures"]),
+                out[tier] = {"calls": int(self.totals[f"{tier}_calls"]),
+                             "failures": int(self.totals[f"{tier}_failures"]),
                              "skipped": int(self.totals[f"{tier}_skipped"]), "degraded": int(br.opened),
                              "recovered": int(br.recovered), "state": br.state}
         return out
