@@ -201,3 +201,162 @@ def test_timeout_inf_is_a_config_error():
         assert key in str(err.value) and "finite" in str(err.value) and "\n" not in str(err.value)
     with pytest.raises(ConfigError, match="llm.edge.timeout_s"):
         compose(["llm=openai", "llm.edge.timeout_s=1e300"])
+
+
+# ------------------------------------------------- issue 34, item 6: a slow-drip server has a deadline
+def _edge_records(w):
+    return [r for r in w.transcript.records if r["tier"] == "edge"]
+
+
+def _drip(req, i):
+    """Headers at once, then the body a byte every 50 ms: each read is quick, the answer takes ~15 s."""
+    return Reply("[0.2, 0.1, 0.7]", drip_s=0.05)
+
+
+def test_a_slow_drip_answer_fails_at_the_deadline_not_at_the_wait_budget():
+    """timeout_s = 0.3 s bounds the whole request: the backend gives up with its deadline error
+    (before, each read met its 0.3 s timeout and the scheduler's wait budget cut the call off
+    with no answer and no error: outcome ``timeout``)."""
+    with FakeChatServer(_drip) as server:
+        w, _ = _hier_env(server, "llm.edge.timeout_s=0.3", "cognition.wait_margin_s=3", num_uavs=1)
+        w.reset()
+        for _ in range(13):  # the tick-0 call is due at step 12
+            w.step(np.zeros(1, dtype=int))
+        (rec,) = _edge_records(w)
+        w.close()
+    assert rec["outcome"] == "error" and rec["failure"] and rec["answer"] is None
+    assert rec["error"].startswith("Timeout: deadline") and "timeout_s=0.3" in rec["error"]
+
+
+def test_the_breaker_opens_after_exactly_breaker_failures_calls():
+    """M = 2, breaker_failures = 5: ticks 0 and 20 fail 2 calls each; at tick 40 one more call is
+    enough to reach 5, so only one goes out (before: both, and the breaker opened after 6)."""
+    with FakeChatServer(_drip) as server:
+        w, _ = _hier_env(server, "cognition.breaker_failures=5", "cognition.breaker_wait_budget_s=1000",
+                         "llm.edge.timeout_s=0.2", num_uavs=2)
+        w.reset()
+        for _ in range(55):  # ticks 0, 20, 40; the tick-40 calls are due at 52
+            w.step(np.zeros(2, dtype=int))
+        stats = w.tier_stats()["edge"]
+        n_records = len(_edge_records(w))
+        w.close()
+    assert stats["degraded"] == 1 and stats["calls"] == stats["failures"] == n_records == 5
+    assert stats["skipped"] == 1  # the second UAV of tick 40
+
+
+def test_the_wall_budget_bounds_the_wait_for_a_failing_call():
+    """breaker_wait_budget_s = 0.5 s: the tick-0 call fails at its 0.4 s deadline; the tick-20 call
+    is waited on only for what is left of the budget (~0.1 s) and then given up (``timeout``),
+    which opens the breaker (before: it was waited on for its full 0.4 s + margin)."""
+    with FakeChatServer(_drip) as server:
+        w, _ = _hier_env(server, "cognition.breaker_failures=1000", "cognition.breaker_wait_budget_s=0.5",
+                         "llm.edge.timeout_s=0.4", "cognition.wait_margin_s=3", num_uavs=1)
+        w.reset()
+        for _ in range(35):
+            w.step(np.zeros(1, dtype=int))
+        first, second = _edge_records(w)
+        stats = w.tier_stats()["edge"]
+        w.close()
+    assert first["outcome"] == "error" and first["error"].startswith("Timeout: deadline")
+    assert second["outcome"] == "timeout" and second["answer"] is None
+    assert stats["degraded"] == 1 and stats["calls"] == 2
+
+
+def test_a_new_wrapper_continues_from_the_breaker_state_it_is_handed():
+    """Evaluation after training: the degraded tier stays degraded (its first tick sends nothing)
+    instead of failing breaker_failures calls again."""
+    with FakeChatServer(lambda req, i: Reply(status=500)) as server:
+        w, _ = _hier_env(server, "cognition.breaker_failures=2", num_uavs=2)
+        w.reset()
+        for _ in range(15):  # tick 0: 2 failures (due at 12) -> open
+            w.step(np.zeros(2, dtype=int))
+        state = w.breaker_state()
+        w.close()
+        assert state["edge"]["state"] == "open"
+        fresh, _ = _hier_env(server, "cognition.breaker_failures=2", num_uavs=2)
+        handed, _ = _hier_env(server, "cognition.breaker_failures=2", num_uavs=2)
+        handed.load_breaker_state(state)
+        for v in (fresh, handed):
+            v.reset()
+            for _ in range(15):
+                v.step(np.zeros(2, dtype=int))
+        got = fresh.tier_stats()["edge"], handed.tier_stats()["edge"]
+        fresh.close(), handed.close()
+    assert got[0]["calls"] == 2 and got[0]["degraded"] == 1  # a fresh breaker fails two calls again
+    assert got[1]["calls"] == 0 and got[1]["skipped"] == 2 and got[1]["degraded"] == 0
+
+
+def test_evaluation_starts_from_the_training_breaker(tmp_path):
+    """run_experiment against a server that always fails: the edge tier opens once in training and
+    stays open in evaluation (before, each evaluation wrapper opened it again: degraded 2x)."""
+    from hetnet_uav.config import compose
+    from hetnet_uav.experiment.runner import run_experiment
+
+    with FakeChatServer(lambda req, i: Reply(status=500)) as server:
+        cfg = compose(["method=hier_llm", "train=smoke", "scenario.num_uavs=3", "llm=openai",
+                       "llm.haps.backend=rule", f"llm.edge.base_url={server.base_url}", "llm.edge.max_retries=0",
+                       "cognition.trigger=always", "train.eval_seeds=[7]", "train.eval_duration_s=10"])
+        summary = run_experiment(cfg, tmp_path / "run")
+    edge = summary["llm"]["edge"]
+    assert edge["degraded"] == 1 and edge["failures"] == edge["calls"] and edge["skipped"] > 0
+
+
+# ---------------------------------------------- issue 34, item 7: an answer's size is capped
+def test_a_huge_answer_is_a_failure_with_a_bounded_excerpt(tmp_path):
+    """10 MB of answer (a valid list, then spaces): at most max_answer_bytes are read, the call
+    fails, and the transcript keeps an excerpt of ~200 characters, not the answer."""
+    from hetnet_uav.cognition.backends.openai_backend import EXCERPT_CHARS
+    from hetnet_uav.cognition.transcript import read_transcript
+
+    with FakeChatServer(lambda req, i: Reply("[0.2, 0.1, 0.7]", pad_to=10_000_000)) as server:
+        cfg = cfg_for("cognition.trigger=always", "llm=openai", "llm.haps.backend=rule",
+                      f"llm.edge.base_url={server.base_url}", "llm.edge.max_retries=0",
+                      "llm.edge.max_answer_bytes=4096", num_uavs=1)
+        w = CognitiveSwarmEnv(FakeSwarmEnv(num_uavs=1), cfg, tmp_path)
+        w.reset()
+        for _ in range(13):
+            w.step(np.zeros(1, dtype=int))
+        w.close()
+    (rec,) = [r for r in read_transcript(tmp_path / "llm_transcript.jsonl") if r["tier"] == "edge"]
+    assert rec["failure"] and rec["outcome"] == "error" and rec["answer"] is None
+    assert rec["error"].startswith("answer_too_long: more than max_answer_bytes=4096")
+    assert '"content": "[0.2, 0.1, 0.7]' in rec["error"] and len(rec["error"]) <= 100 + EXCERPT_CHARS + 10
+    assert (tmp_path / "llm_transcript.jsonl").stat().st_size < 4096
+    assert w.totals["edge_failures"] == 1 and w.totals["edge_applied"] == 0
+
+
+# ------------------------------------- issue 34, item 8: quiet HTTP client, counters that agree
+def test_no_http_request_line_per_call(caplog):
+    import logging
+
+    caplog.set_level(logging.INFO)
+    with FakeChatServer() as server:
+        w, _ = _hier_env(server, num_uavs=1)
+        w.reset()
+        for _ in range(13):
+            w.step(np.zeros(1, dtype=int))
+        w.close()
+    assert w.totals["edge_calls"] >= 1 and w.totals["edge_applied"] >= 1
+    assert not [r for r in caplog.records if "HTTP Request" in r.getMessage()]
+
+
+def test_the_transcript_and_the_tier_counters_agree(tmp_path):
+    """A run's two summaries of the LLM calls (the transcript's records, which `uav-hier train`
+    prints first, and the tiers' counters of the status line) agree per tier, with calls
+    failed, cut off by the budget, skipped and left outstanding at the end."""
+    from hetnet_uav.cli.console import llm_counts
+    from hetnet_uav.config import compose
+    from hetnet_uav.experiment.runner import run_experiment
+
+    with FakeChatServer(_drip) as server:
+        cfg = compose(["method=hier_llm", "train=smoke", "scenario.num_uavs=3", "llm=openai",
+                       f"llm.edge.base_url={server.base_url}", f"llm.haps.base_url={server.base_url}",
+                       "llm.edge.max_retries=0", "llm.haps.max_retries=0", "llm.edge.timeout_s=0.3",
+                       "llm.haps.timeout_s=0.3", "cognition.breaker_wait_budget_s=1", "cognition.wait_margin_s=0.2",
+                       "train.eval_seeds=[7,8]", "train.eval_duration_s=6"])
+        summary = run_experiment(cfg, tmp_path / "run")
+    counts = llm_counts(tmp_path / "run")
+    for tier in ("edge", "haps"):
+        rec = summary["llm"][tier]
+        assert counts[tier] == (rec["calls"], rec["failures"]), (tier, counts, rec)
+        assert rec["failures"] > 0

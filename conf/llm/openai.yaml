@@ -7,7 +7,8 @@ edge:
   api_key_env: OPENAI_API_KEY
   temperature: 0.0
   max_tokens: 32
-  timeout_s: 10.0              # per attempt [s]
+  timeout_s: 10.0              # deadline of each attempt, the whole answer read [s]
+  max_answer_bytes: 65536      # response body read at most (max_tokens is a request); longer: a failed call
   max_retries: 2               # on HTTP 429 / 5xx / timeouts / connection errors
   retry_backoff_s: 0.5         # first back-off, doubled per retry [s]
   max_concurrency: 32          # requests in flight (all prompts of a tick go out at once)
@@ -20,6 +21,7 @@ haps:
   temperature: 0.0
   max_tokens: 128
   timeout_s: 30.0
+  max_answer_bytes: 65536
   max_retries: 2
   retry_backoff_s: 0.5
   max_concurrency: 4

@@ -34,7 +34,12 @@ the same steps as one ticket per call would.
 :class:`CircuitBreaker` (one per network tier): after ``breaker_failures`` consecutive
 failed calls, or once ``breaker_wait_budget_s`` of wall time went into failing calls since
 the last success, the tier is *degraded*: it sends nothing and uses its fallback, and the
-simulation no longer waits for its outstanding calls. It then skips ``breaker_retry_ticks``
+simulation no longer waits for its outstanding calls. Both bounds are exact: once a call has
+failed, a tick sends no more calls than the failures still needed to open the breaker (a
+call that succeeds closes it again), and the simulation never waits on a call past the
+wall budget that is left (:attr:`CallScheduler.wait_cap_s`; the call is then a ``timeout``).
+The breaker's state outlives its wrapper (:meth:`CircuitBreaker.state_dict`): evaluation
+starts where training left it. It then skips ``breaker_retry_ticks``
 tier ticks, sends one probe call, and doubles the skip after each failed probe (up to
 ``breaker_max_retry_ticks``); a successful answer closes it again. The back-off counts the
 tier's ticks in simulated time, so a run's calls do not depend on the machine's speed.
@@ -107,8 +112,10 @@ class CircuitBreaker:
         """How many of this tick's ``n`` requests to send (the rest use the fallback)."""
         if n <= 0:
             return 0
-        if not self.enabled or self.state == "closed":
+        if not self.enabled:
             return n
+        if self.state == "closed":  # failing already: no more calls than the failures still to go
+            return n if self.consecutive == 0 else min(n, self.failures - self.consecutive)
         if self.state == "open" and self.skip_left > 0:
             self.skip_left -= 1
             self.skipped += n
@@ -148,6 +155,27 @@ class CircuitBreaker:
                     "llm.%s: degraded after %s (last: %s); it stops calling and uses its fallback, probing "
                     "again after %d, then up to %d ticks (counted in the run summary; cognition.breaker_*)",
                     self.tier, why, reason or "failure", self.retry_ticks, self.max_retry_ticks)
+
+    def remaining_budget_s(self) -> float:
+        """Wall time [s] failing calls may still take before the breaker opens (inf: disabled)."""
+        if not self.enabled:
+            return math.inf
+        return max(0.0, self.wait_budget_s - self.failed_wall_s)
+
+    #: what :meth:`state_dict` hands over (the counters of opened / recovered / skipped stay)
+    STATE = ("state", "consecutive", "failed_wall_s", "backoff", "skip_left")
+
+    def state_dict(self) -> dict:
+        """The breaker's state, for a new wrapper of the same run (training -> evaluation)."""
+        return {k: getattr(self, k) for k in self.STATE}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Continue from :meth:`state_dict`; a probe still out is gone with its wrapper (the next
+        tick sends a new one)."""
+        for k in self.STATE:
+            setattr(self, k, state[k])
+        if self.state == "probing":
+            self.state, self.skip_left = "open", 0
 
     def record_resolved(self, successes: int, fails: list) -> None:
         """:meth:`record` of resolved calls: ``successes`` and the failed ``(Resolution, outcome)``
@@ -353,6 +381,7 @@ class CallScheduler:
         self._batch_flagged = False  # some open call of a batch is stale
         self.wait_wall_s = 0.0  # wall time the simulation spent waiting for answers
         self.fast_fail = False  # degraded tier: never block on an answer that is not back
+        self.wait_cap_s = math.inf  # no call is waited on past this age [s] (the breaker's budget left)
 
     def busy(self, caller: int) -> bool:
         return caller in self._busy or any(bool((b.open & (b.callers == caller)).any()) for b in self.batches)
@@ -572,7 +601,7 @@ class CallScheduler:
             if self.on_late == "apply_late" and not self.fast_fail:
                 t.late = True
                 return None
-            return self._wait(t, step, 0.0 if self.fast_fail else self.wait_timeout_s)
+            return self._wait(t, step, 0.0 if self.fast_fail else min(self.wait_timeout_s, self.wait_cap_s))
         # measured
         if t.done():
             c = t.get(0.0)
@@ -581,12 +610,12 @@ class CallScheduler:
             return Resolution(t, c, "apply", step) if step >= t.due_step else None
         sim_age = (step - t.request_step) * self.dt_s
         wall_age = time.perf_counter() - t.submit_wall_s
-        if wall_age > self.wait_timeout_s or self.fast_fail:
+        if wall_age > min(self.wait_timeout_s, self.wait_cap_s) or self.fast_fail:
             t.future.cancel()
             return Resolution(t, None, "timeout", step)
         if sim_age > wall_age:  # the simulation would outrun the call: wait the difference
             t0 = time.perf_counter()
-            c = t.get(sim_age - wall_age)
+            c = t.get(min(sim_age - wall_age, max(0.0, self.wait_cap_s - wall_age)))
             self.wait_wall_s += time.perf_counter() - t0
             if c is not None:
                 t.due_step = t.request_step + self._measured_steps(c)
@@ -595,7 +624,7 @@ class CallScheduler:
 
     def _wait(self, t: Ticket, step: int, budget_s: float) -> Resolution:
         t0 = time.perf_counter()
-        remaining = max(0.0, budget_s - (t0 - t.submit_wall_s)) if budget_s > 0 else 0.0
+        remaining = max(0.0, budget_s - (t0 - t.submit_wall_s)) if budget_s > 0 else 0.0  # its age counts
         c = t.get(remaining)
         self.wait_wall_s += time.perf_counter() - t0
         if c is None:
@@ -604,7 +633,7 @@ class CallScheduler:
         return Resolution(t, c, "apply", step)
 
     def _check_timeout(self, t: Ticket, step: int) -> Optional[Resolution]:
-        if time.perf_counter() - t.submit_wall_s > self.wait_timeout_s:
+        if time.perf_counter() - t.submit_wall_s > min(self.wait_timeout_s, self.wait_cap_s):
             t.future.cancel()
             return Resolution(t, None, "timeout", step)
         return None

@@ -3,7 +3,8 @@
 ``FakeChatServer`` speaks ``POST /v1/chat/completions`` (and ``GET /v1/models``) on
 127.0.0.1 with a free port, one thread per request (so concurrent requests overlap). By
 default it answers like the rule backend would (so a run against it behaves sensibly);
-a ``responder`` can script any reply: status code, delay, free text, broken JSON.
+a ``responder`` can script any reply: status code, delay, free text, broken JSON, a body
+dripped a byte at a time (``drip_s``) or an answer padded to any size (``pad_to``).
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ class Reply:
     delay_s: float = 0.0  # sleep before answering [s]
     raw_body: Optional[bytes] = None  # sent verbatim instead of a chat.completion JSON
     headers: dict = field(default_factory=dict)
+    drip_s: float = 0.0  # slow-drip mode: the body goes out one byte every drip_s [s] (headers at once)
+    pad_to: int = 0  # huge-answer mode: the content padded with spaces to this many characters
 
 
 Responder = Callable[[dict, int], Union[Reply, str]]
@@ -71,6 +74,8 @@ class FakeChatServer:
         self._lock = threading.Lock()
         self._server: Optional[ThreadingHTTPServer] = None
         self._thread: Optional[threading.Thread] = None
+        self._stopping = threading.Event()  # ends the drips of a stopped server
+        self.body_bytes_sent: list[int] = []  # body bytes each finished POST wrote before it ended
 
     @property
     def base_url(self) -> str:
@@ -87,14 +92,24 @@ class FakeChatServer:
             def log_message(self, *args):  # quiet
                 pass
 
-            def _send(self, status: int, body: bytes, headers: dict) -> None:
+            def _send(self, status: int, body: bytes, headers: dict, drip_s: float = 0.0) -> int:
+                """Send the reply; returns the body bytes written."""
                 self.send_response(status)
                 self.send_header("Content-Type", headers.pop("Content-Type", "application/json"))
                 self.send_header("Content-Length", str(len(body)))
                 for k, v in headers.items():
                     self.send_header(k, v)
                 self.end_headers()
-                self.wfile.write(body)
+                if drip_s <= 0:
+                    self.wfile.write(body)
+                    return len(body)
+                self.wfile.flush()
+                for i in range(len(body)):
+                    if outer._stopping.wait(drip_s):
+                        return i
+                    self.wfile.write(body[i:i + 1])
+                    self.wfile.flush()
+                return len(body)
 
             def do_GET(self):
                 if self.path.rstrip("/").endswith("/models"):
@@ -136,7 +151,8 @@ class FakeChatServer:
                     if reply.raw_body is not None:
                         body = reply.raw_body
                     elif reply.status == 200:
-                        body = _completion_body(reply.content or "", req.get("model", "local"))
+                        content = (reply.content or "").ljust(reply.pad_to)
+                        body = _completion_body(content, req.get("model", "local"))
                     else:
                         body = json.dumps(
                             {
@@ -147,10 +163,13 @@ class FakeChatServer:
                                 }
                             }
                         ).encode()
+                    sent = 0
                     try:
-                        self._send(reply.status, body, dict(reply.headers))
+                        sent = self._send(reply.status, body, dict(reply.headers), reply.drip_s)
                     except (BrokenPipeError, ConnectionResetError):  # client gave up (timeout)
                         pass
+                    with outer._lock:
+                        outer.body_bytes_sent.append(sent)
                 finally:
                     with outer._lock:
                         outer.in_flight -= 1
@@ -174,6 +193,7 @@ class FakeChatServer:
         return self
 
     def stop(self) -> None:
+        self._stopping.set()
         if self._server is not None:
             self._server.shutdown()
             self._server.server_close()

@@ -167,18 +167,16 @@ class TranscriptWriter:
             self.records.append(rec)
         self.count += 1
 
-    def write_lines(self, lines: Optional[Sequence[bytes]], records: Optional[Sequence[dict]] = None,
-                    count: Optional[int] = None) -> None:
-        """Append ``count`` records at once, not flushed: ``lines`` their encoded text (chunks whose
-        concatenation is each record's :func:`json_line` as UTF-8, newline included; needed when
-        :attr:`has_file`) and ``records`` the dicts (needed when ``keep``). No clean-up pass (as ``fast``)."""
-        n = count if count is not None else len(records if records is not None else lines)  # one chunk a line
-        self._append(lines)
+    def write_lines(self, lines: Sequence[bytes], count: int) -> None:
+        """Append ``count`` encoded records at once, not flushed: ``lines`` are chunks whose
+        concatenation is each record's :func:`.records.json_line` as UTF-8, newline included. For a
+        writer with a file that keeps no records in memory; no clean-up pass (as ``fast``)."""
         if self.keep:
-            self.records.extend(records)
-        self.count += n
+            raise ValueError("write_lines is for a writer with a file that keeps no records in memory")
+        self._append(lines)
+        self.count += int(count)
 
-    def _append(self, lines: Optional[Sequence[bytes]]) -> None:
+    def _append(self, lines: Sequence[bytes]) -> None:
         """The chunks ``lines`` to the active file (not flushed)."""
         if self._fh is not None:
             step = _WRITE_CHUNKS

@@ -254,12 +254,9 @@ class CognitiveSwarmEnv:
 
     def _quiet_step(self, step: int) -> bool:
         """No tick and no answer to decide at ``step``: the info keys are the defaults."""
-        return (
-            step % self.n_llm != 0
-            and step % self.n_haps != 0
-            and not (self.edge_sched is not None and self.edge_sched.has_work(step))
-            and not (self.haps_sched is not None and self.haps_sched.has_work(step))
-        )
+        return (step % self.n_llm != 0 and step % self.n_haps != 0
+                and not (self.edge_sched is not None and self.edge_sched.has_work(step))
+                and not (self.haps_sched is not None and self.haps_sched.has_work(step)))
 
     def _set_directives(self, codes) -> None:
         d = np.array(codes, dtype=np.int64)
@@ -302,13 +299,14 @@ class CognitiveSwarmEnv:
                 tk.extra["haps_reward"] = self.haps_macro_reward
                 self.totals["haps_calls"] += 1
                 extra["llm_haps_calls"] = 1
+        for sched, breaker in ((self.edge_sched, self.edge_breaker), (self.haps_sched, self.haps_breaker)):
+            if sched is not None:  # a degraded tier is not waited for; a failing one only up to its budget
+                sched.fast_fail, sched.wait_cap_s = breaker.state == "open", breaker.remaining_budget_s()
         if self.edge_sched is not None:
-            self.edge_sched.fast_fail = self.edge_breaker.state == "open"
             self._apply_edge(self.edge_sched.resolve(step))
             for br in self.edge_sched.resolve_batches(step):
                 self._apply_edge_batch(br)
         if self.haps_sched is not None:
-            self.haps_sched.fast_fail = self.haps_breaker.state == "open"
             self._apply_haps(self.haps_sched.resolve(step))
         if self.transcript.count != self._flushed_count:  # the step's records reach the file together
             self.transcript.flush()
@@ -450,8 +448,7 @@ class CognitiveSwarmEnv:
             text = "" if c is None or c.text is None else f"; answer {c.text[:80]!r}"
             action = "the UAV keeps its last valid weights" if tier == "edge" else "all zones Idle"
             log.warning("llm.%s: failure #%d (%s%s): %s. Check llm.%s.base_url and llm.%s.model if this "
-                        "repeats.",
-                        tier, n, detail, text, action, tier, tier)
+                        "repeats.", tier, n, detail, text, action, tier, tier)
 
     def _apply_haps(self, resolutions: list[Resolution]) -> None:
         for r in resolutions:
@@ -459,26 +456,21 @@ class CognitiveSwarmEnv:
                 self.totals["discarded"] += 1
                 self._record(r, None, None)
                 continue
-            parsed_names = None
-            if r.status == "apply" and r.completion is not None and r.completion.text is not None:
-                p = self.haps.parse(r.completion.text)
-                outcome = p.status
-                codes = p.directives if p.ok else None
+            c = r.completion
+            p = self.haps.parse(c.text) if r.status == "apply" and c is not None and c.text is not None else None
+            outcome = p.status if p is not None else ("error" if r.status == "apply" else r.status)
+            ok = p is not None and p.ok
+            self.haps_breaker.record_resolved(int(ok), [] if ok else [(r, outcome)])
+            if ok:
+                codes = p.directives
+                self.totals["haps_applied"] += 1
             else:
-                outcome = "error" if r.status == "apply" else r.status
-                codes = None
-            failed = codes is None
-            self.haps_breaker.record_resolved(int(not failed), [(r, outcome)] if failed else [])
-            if codes is None:
                 self.totals["haps_failures"] += 1
                 self._warn_failure("haps", r, outcome)
                 codes = self.haps.fallback()
-            else:
-                parsed_names = [DIRECTIVES[int(d)] for d in codes]
-                self.totals["haps_applied"] += 1
             self.env.apply_haps_directive(codes)
             self._set_directives(codes)
-            self._record(r, outcome, parsed_names)
+            self._record(r, outcome, [DIRECTIVES[int(d)] for d in codes] if ok else None)
 
     def _record(self, r: Resolution, outcome: Optional[str], parsed) -> None:
         """The transcript record of a decided call (fields: :mod:`.transcript`), flushed with the step's."""
@@ -501,6 +493,16 @@ class CognitiveSwarmEnv:
                              "skipped": int(self.totals[f"{tier}_skipped"]), "degraded": int(br.opened),
                              "recovered": int(br.recovered), "state": br.state}
         return out
+
+    def breaker_state(self) -> dict:
+        """The circuit breakers' state (``{tier: state}``), for the next wrapper of the run."""
+        return {"edge": self.edge_breaker.state_dict(), "haps": self.haps_breaker.state_dict()}
+
+    def load_breaker_state(self, state: Optional[dict]) -> None:
+        """Continue from another wrapper's :meth:`breaker_state` (evaluation after training)."""
+        for tier, breaker in (("edge", self.edge_breaker), ("haps", self.haps_breaker)):
+            if state and state.get(tier) is not None:
+                breaker.load_state_dict(state[tier])
 
     def save_memory(self, path) -> None:
         """The edge agents' few-shot memory D^m -> ``path`` (``memory.npz``, part of a checkpoint)."""

@@ -22,7 +22,8 @@ class LLMBackendConfig:
     api_key_env: str = "OPENAI_API_KEY"  # env var holding the key; a dummy key when unset
     temperature: float = bounded(0.0, ge=0.0, le=2.0)
     max_tokens: int = bounded(64, ge=1)
-    timeout_s: float = bounded(30.0, gt=0.0)  # per HTTP attempt [s]
+    timeout_s: float = bounded(30.0, gt=0.0)  # deadline of each HTTP attempt, the whole answer read [s]
+    max_answer_bytes: int = bounded(65536, ge=64)  # response body read at most; longer: a failed call
     max_retries: int = bounded(2, ge=0)  # on 429, 5xx, timeouts, connection errors
     retry_backoff_s: float = bounded(0.5, ge=0.0)  # first back-off; doubles per retry [s]
     max_concurrency: int = bounded(32, ge=1)  # requests in flight at once

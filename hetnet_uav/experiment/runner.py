@@ -371,18 +371,21 @@ def _train(cfg, path: Path, t0: float) -> dict:
     save(complete=True)
     ep_rec.close(), steps_tab.close()
     llm = llm_now()
+    breakers = env.breaker_state() if hasattr(env, "breaker_state") else None  # evaluation goes on from it
     vec.close()
     reporter.message(f"[train {cfg.method.name}] done: {model.num_timesteps} UAV steps, {stats.summary()}")
-    n_eval = evaluate_model(cfg, model, path, llm_stats=llm)
+    n_eval = evaluate_model(cfg, model, path, llm_stats=llm, breakers=breakers)
     return {"uav_steps": int(model.num_timesteps), "episodes": int(stats.episodes), "eval_episodes": n_eval,
             "wall_time_s": time.perf_counter() - t0, "run_dir": str(path), "llm": llm, **llm_health(llm, max_frac)}
 
 
 # ----------------------------------------------------------------------------- evaluation
-def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | None = None) -> int:
+def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | None = None,
+                   breakers: dict | None = None) -> int:
     """Greedy rollouts on ``train.eval_seeds`` for ``train.eval_duration_s`` each -> eval.csv (+ trajectory).
 
     ``llm_stats``: per-tier LLM counters, to which the evaluation's calls are added (in place).
+    ``breakers``: the LLM tiers' circuit-breaker state to start from (training's), carried across seeds.
 
     :return: number of eval.csv rows.
     """
@@ -406,6 +409,8 @@ def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | Non
         with reporter:
             for k, seed in enumerate(seeds):
                 env = build_env(cfg, path)
+                if breakers is not None and hasattr(env, "load_breaker_state"):
+                    env.load_breaker_state(breakers)
                 try:
                     traj = TrajectoryRecorder(env) if k == 0 and bool(tc.get("eval_trajectory", True)) else None
                     n_steps = max(1, int(round(float(tc.eval_duration_s) / float(env.dt_s))))
@@ -421,6 +426,7 @@ def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | Non
                 finally:
                     if llm_stats is not None and hasattr(env, "tier_stats"):
                         llm_stats.update(_merge_llm(llm_stats, env.tier_stats()))
+                    breakers = env.breaker_state() if hasattr(env, "breaker_state") else breakers
                     env.close()
             reporter.update(len(seeds) * per_seed, force=True)
     finally:

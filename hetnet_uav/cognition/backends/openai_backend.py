@@ -8,11 +8,22 @@ retried up to ``max_retries`` times with exponential back-off ``retry_backoff_s 
 errors fail at once. The client's own retry loop is switched off so that this one is the
 only one. Concurrency is bounded by a semaphore of ``max_concurrency``. Errors never raise:
 they come back as ``Completion(text=None, error=...)``.
+
+Bounds a server cannot push past: ``timeout_s`` is a *deadline* over each attempt's whole
+request (connect, send, every read of the answer), not a per-read timeout, so a server that
+drips its answer a byte at a time fails at ``timeout_s`` (error ``Timeout: deadline: ...``,
+retried as a timeout). At most ``max_answer_bytes`` of the response body are read (``max_tokens``
+is a request to the server, not a guarantee): a longer answer is a failure at once
+(``answer_too_long: ...``, not retried) whose error holds a bounded excerpt of what came
+(:data:`EXCERPT_CHARS`). The HTTP client's per-request INFO line is silenced (WARNING and
+above pass).
 """
 
 from __future__ import annotations
 
 import asyncio
+import json
+import logging
 import os
 import time
 from typing import Optional
@@ -21,6 +32,12 @@ from ..parsing import edge_json_schema, haps_json_schema
 from .base import Completion, LLMBackend, Request
 
 DUMMY_API_KEY = "EMPTY"  # local servers (vLLM, SGLang, llama.cpp) accept any key
+EXCERPT_CHARS = 200  # of an over-long answer, kept in its error (and so in the transcript)
+TRANSPORT_LOGGERS = ("httpx", "httpx2")  # the HTTP clients under the openai package (its version picks one)
+
+
+class AnswerTooLong(Exception):
+    """The response body passed ``max_answer_bytes``."""
 
 
 class OpenAIBackend(LLMBackend):
@@ -39,6 +56,7 @@ class OpenAIBackend(LLMBackend):
         temperature: float = 0.0,
         max_tokens: int = 64,
         timeout_s: float = 30.0,
+        max_answer_bytes: int = 65536,
         max_retries: int = 2,
         retry_backoff_s: float = 0.5,
         max_concurrency: int = 32,
@@ -50,6 +68,11 @@ class OpenAIBackend(LLMBackend):
             raise ValueError("llm.<tier>.model must name the served model for the openai backend")
         if max_concurrency < 1:
             raise ValueError(f"max_concurrency must be >= 1, got {max_concurrency}")
+        if max_answer_bytes < 64:
+            raise ValueError(f"max_answer_bytes must be >= 64, got {max_answer_bytes}")
+        self.max_answer_bytes = int(max_answer_bytes)
+        for name in TRANSPORT_LOGGERS:  # one INFO line per call otherwise
+            logging.getLogger(name).setLevel(logging.WARNING)
         self.model, self.base_url = model, base_url
         self.api_key = os.environ.get(api_key_env) or DUMMY_API_KEY
         self.temperature, self.max_tokens, self.timeout_s = (
@@ -82,6 +105,7 @@ class OpenAIBackend(LLMBackend):
             temperature=bcfg.temperature,
             max_tokens=bcfg.max_tokens,
             timeout_s=bcfg.timeout_s,
+            max_answer_bytes=bcfg.get("max_answer_bytes", 65536),
             max_retries=bcfg.max_retries,
             retry_backoff_s=bcfg.get("retry_backoff_s", 0.5),
             max_concurrency=bcfg.max_concurrency,
@@ -130,25 +154,47 @@ class OpenAIBackend(LLMBackend):
             openai.InternalServerError,
             openai.APITimeoutError,
             openai.APIConnectionError,
+            asyncio.TimeoutError,
         )
         async with self._sem:
             for attempt in range(self.max_retries + 1):
                 attempts = attempt + 1
                 try:
-                    resp = await client.chat.completions.create(**self._kwargs(request))
-                    text = _content(resp)
+                    # the deadline covers the whole attempt, however slowly the bytes come
+                    text = await asyncio.wait_for(self._attempt(client, request), self.timeout_s)
                     if text is None:
                         error = "empty_response"
                         break
                     return Completion(text, None, time.perf_counter() - t0, attempts)
                 except retryable as exc:
-                    error = _describe(exc)
+                    error = _describe(exc, self.timeout_s)
                     if attempt < self.max_retries:
                         await asyncio.sleep(max(self.retry_backoff_s * 2**attempt, _retry_after_s(exc)))
                 except Exception as exc:  # noqa: BLE001 - never crash the run on a bad answer
-                    error = _describe(exc)
+                    error = _describe(exc, self.timeout_s)
                     break
         return Completion(None, error, time.perf_counter() - t0, attempts)
+
+    async def _attempt(self, client, request: Request) -> Optional[str]:
+        """One request; the answer text (None: no message content). Reads at most
+        ``max_answer_bytes`` of the body (:class:`AnswerTooLong` past them)."""
+        async with client.chat.completions.with_streaming_response.create(**self._kwargs(request)) as resp:
+            body, n = [], 0
+            async for chunk in resp.iter_bytes():
+                n += len(chunk)
+                body.append(chunk)
+                if n > self.max_answer_bytes:  # the answer's start when it shows, else the body's
+                    head = b"".join(body).decode("utf-8", "replace")
+                    at = head.find('"content":')
+                    head = head[at if at >= 0 else 0:][:EXCERPT_CHARS]
+                    raise AnswerTooLong(f"more than max_answer_bytes={self.max_answer_bytes} bytes; "
+                                        f"begins {head!r}")
+        try:
+            data = json.loads(b"".join(body))
+            text = data["choices"][0]["message"]["content"]
+        except (ValueError, KeyError, IndexError, TypeError):
+            return None
+        return text if isinstance(text, str) else None
 
     async def aclose(self) -> None:
         if self._client is not None:
@@ -158,16 +204,11 @@ class OpenAIBackend(LLMBackend):
                 self._client = None
 
 
-def _content(resp) -> Optional[str]:
-    try:
-        choice = resp.choices[0]
-        text = choice.message.content
-    except (AttributeError, IndexError, TypeError):
-        return None
-    return text if isinstance(text, str) else None
-
-
-def _describe(exc: BaseException) -> str:
+def _describe(exc: BaseException, timeout_s: float) -> str:
+    if isinstance(exc, asyncio.TimeoutError):
+        return f"Timeout: deadline: no complete answer within timeout_s={timeout_s:g} s"
+    if isinstance(exc, AnswerTooLong):
+        return f"answer_too_long: {exc}"
     status = getattr(exc, "status_code", None)
     name = type(exc).__name__
     return f"{name}({status})" if status is not None else f"{name}: {str(exc)[:200]}"
