@@ -10,22 +10,25 @@ from __future__ import annotations
 
 import re
 from functools import lru_cache
+from operator import methodcaller
 
 import numpy as np
 
 from ..prompts import DIRECTIVES, format_weights
 from .base import Completion, LLMBackend, PrefixedTexts, Request, RequestBatch
 
-# the state line: its three descriptors (target, neighbour zone or none in range, link)
+# the state line: its three descriptors (target, neighbour zone or none in range, link), and the
+# examples line when it is the next one (as built: one match reads both)
 _STATE = re.compile(
     r"^\[Current State\][^\n]*?Distance to target is (Far|Approaching|Near)\. (?:Neighbor UAV-\d+ is in the "
     r"(Safe|Warning|Critical) zone \([^)\n]*\)|No neighbor UAV is within [^.\n]*)\. "
-    r"Network link to \S+ is (Stable|Degraded|Hand-over)\.",
+    r"Network link to \S+ is (Stable|Degraded|Hand-over)\.[^\n]*(?:\n(\[Historical Example[^\n]*))?",
     re.MULTILINE,
 )
 _STATE_HEAD = "[Current State]"
 _EXAMPLES_HEAD = "[Historical Example"
 _EXAMPLES_LINE = "\n" + _EXAMPLES_HEAD
+_KEY = methodcaller("group", 1, 2, 3, 4)  # a state match -> (target, neighbour or None, link, examples or None)
 _LOADS = re.compile(r"Node loads \(associated UAVs / quota\): ([^\n]*?)\. HAPS backhaul")
 _LOAD_ITEM = re.compile(r"(\S+) (\d+)/(\d+)")
 _BACKHAUL = re.compile(r"HAPS backhaul in use: ([0-9.]+) of ([0-9.]+) Mbps")
@@ -78,19 +81,13 @@ class RuleEdgeBackend(LLMBackend):
         if not 0.0 <= example_blend <= 1.0:
             raise ValueError(f"rule_example_blend must be in [0, 1], got {example_blend}")
         self.blend, self.model = float(example_blend), model
-        # (neighbour, link, target, examples line) -> one shared (frozen) Completion
+        # (target, neighbour or None, link, examples line) -> one shared (frozen) Completion
         self._answer_to = lru_cache(maxsize=int(cache_size))(self._completion)
 
-    def _read(self, prompt: str) -> tuple:
-        """``(neighbour, link, target, examples line)`` of a prompt (the first line starting with
-        ``[Historical Example``, "" when none), or None when no line states the current state."""
-        m = _STATE.search(prompt)
-        if m is None:
-            return None
-        target, neighbour, link = m.group(1, 2, 3)
-        return neighbour or "Safe", link, target, _examples_line(prompt) if self.blend > 0.0 else ""
 
-    def _completion(self, neighbour: str, link: str, target: str, examples: str) -> Completion:
+    def _completion(self, key: tuple) -> Completion:
+        target, neighbour, link, examples = key
+        neighbour = neighbour or "Safe"  # no neighbour within sensing range
         w = tuple(float(x) for x in table_weights(neighbour, link, target))
         head = f"When Neighbor was {neighbour} and Link was {link}, optimal weights were ("
         if self.blend > 0.0 and head in examples:
@@ -102,9 +99,20 @@ class RuleEdgeBackend(LLMBackend):
         total = w[0] + w[1] + w[2]
         return Completion(format_weights([round(x / total, 2) for x in w], brackets="[]"))
 
+    @staticmethod
+    def _key(prompt: str, m) -> tuple:
+        """The cache key of ``prompt`` whose state line matched ``m``: its descriptors and its
+        examples line, the first line starting with ``[Historical Example`` ("" when none)."""
+        key = _KEY(m)
+        start = m.start()
+        if key[3] is None or (start and (prompt.startswith(_EXAMPLES_HEAD)
+                                         or prompt.find(_EXAMPLES_LINE, 0, start) >= 0)):
+            key = (*key[:3], _examples_line(prompt))  # not the line after the state, or not the first one
+        return key
+
     def _complete(self, prompt: str) -> Completion:
-        key = self._read(prompt)
-        return Completion(UNREADABLE) if key is None else self._answer_to(*key)
+        m = _STATE.search(prompt)
+        return Completion(UNREADABLE) if m is None else self._answer_to(self._key(prompt, m))
 
     def answer(self, prompt: str) -> str:
         return self._complete(prompt).text
@@ -120,7 +128,13 @@ class RuleEdgeBackend(LLMBackend):
         if isinstance(prompts, PrefixedTexts) and prompts.prefix.endswith("\n") and not any(
                 head in prompts.prefix for head in (_STATE_HEAD, _EXAMPLES_HEAD)):
             prompts = prompts.bodies
-        return [self._complete(p) for p in prompts]
+        found = list(map(_STATE.search, prompts))
+        if not all(found):
+            return [self._complete(p) for p in prompts]
+        keys = list(map(_KEY, found))  # the usual layout: the per-call work in C (search, groups, cache)
+        for j in [j for j, (k, m) in enumerate(zip(keys, found)) if k[3] is None or m.start()]:
+            keys[j] = self._key(prompts[j], found[j])
+        return list(map(self._answer_to, keys))
 
 
 class RuleHapsBackend(LLMBackend):
