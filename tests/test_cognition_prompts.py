@@ -110,18 +110,17 @@ def test_rule_edge_mapping_reads_the_prompt():
         return rule.answer(p)
 
     assert ask(APPROACHING, 3, CRITICAL, STABLE) == "[0.1, 0.05, 0.85]"
-    assert ask(FAR, 3, WARNING, HANDOVER) == "[0.6, 0.1, 0.3]"
+    assert ask(FAR, 3, WARNING, HANDOVER) == "[0.2, 0.1, 0.7]"  # the paper's example
     assert ask(FAR, -1, SAFE, HANDOVER) == "[0.6, 0.25, 0.15]"
     assert ask(NEAR, -1, SAFE, DEGRADED) == "[0.6, 0.25, 0.15]"
-    assert ask(NEAR, -1, SAFE, STABLE) == "[0.8, 0.05, 0.15]"
-    assert ask(FAR, -1, SAFE, STABLE) == "[0.77, 0.08, 0.15]"
-    # matching examples (Warning, Stable) average to (0.4, 0.1, 0.5); 0.5 blend with (0.6, 0.1, 0.3)
+    assert ask(NEAR, -1, SAFE, STABLE) == ask(FAR, -1, SAFE, STABLE) == "[0.77, 0.08, 0.15]"  # Table I's α
+    # matching examples (Warning, Stable) average to (0.4, 0.1, 0.5); 0.5 blend with (0.2, 0.1, 0.7)
     ex = [
         (WARNING, STABLE, (0.3, 0.1, 0.6)),
         (WARNING, STABLE, (0.5, 0.1, 0.4)),
         (SAFE, STABLE, (1.0, 0.0, 0.0)),
     ]
-    expected = 0.5 * np.array([0.6, 0.1, 0.3]) + 0.5 * np.array([0.4, 0.1, 0.5])
+    expected = 0.5 * np.array([0.2, 0.1, 0.7]) + 0.5 * np.array([0.4, 0.1, 0.5])
     got = np.array([float(x) for x in ask(FAR, 3, WARNING, STABLE, ex).strip("[]").split(",")])
     np.testing.assert_allclose(got, expected, atol=0.005)
     assert rule.answer("free text without a state") == "I cannot read the current state."
@@ -170,7 +169,7 @@ def test_haps_breach_rule_acts_only_on_exceeded_quotas():
 
 
 def test_haps_offload_rule_is_breach_without_recall():
-    assert RuleHapsBackend().rule == "offload"  # the default
+    assert RuleHapsBackend().rule == "near_quota"  # the default: the paper's rule
     rule = RuleHapsBackend(rule="offload")
     # TBS-1 at 7/5 with room elsewhere: Offload; the HAPS at 6/5 recalls nobody (breach: Z2 Recall)
     p = build_haps_prompt(["TBS-1", "TBS-2", "TBS-3", "HAPS"], [7, 3, 5, 6], [5] * 4, 100e6, 100e6,

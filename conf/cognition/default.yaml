@@ -14,7 +14,9 @@ warning_factor: 3.0          # Warning zone: d_safe <= d <= 3 d_safe (Sec. IV-D)
 target_near_m: 50.0
 target_far_m: 200.0
 haps_near_quota_fraction: 0.8
-haps_rule: offload          # rule HAPS tier: offload (n_c > Q_c: Offload; never Recall), breach (also Recall when n_H > Q_H: less rate) or near_quota (n_c >= f Q_c); backends/rule.py
+# rule HAPS tier: near_quota is the paper's rule (Offload when n_c is close to Q_c: n_c >= f Q_c); options:
+# breach (act only once a quota is exceeded) and offload (breach without Recall); docs/modeling/cognition.md
+haps_rule: near_quota
 write_transcript: true       # llm_transcript.jsonl in the run directory
 transcript_segment_mb: 8.0   # the active transcript rotates into gzip segments (~70 B/call) at this size; 0: never
 wait_margin_s: 5.0           # on_late=wait: wall time beyond the backend's timeout budget before giving up [s]

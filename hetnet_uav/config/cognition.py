@@ -62,7 +62,7 @@ class CognitionConfig:
     target_near_m: float = bounded(gt=0.0)
     target_far_m: float = bounded(gt=0.0)
     haps_near_quota_fraction: float = bounded(gt=0.0, le=1.0)
-    haps_rule: str = bounded("offload", choices=["near_quota", "breach", "offload"])  # rule HAPS tier (backends/rule.py)
+    haps_rule: str = bounded("near_quota", choices=["near_quota", "breach", "offload"])  # rule HAPS tier
     write_transcript: bool = True  # llm_transcript.jsonl in the run directory
     transcript_segment_mb: float = bounded(8.0, ge=0.0)  # rotate it into gzip segments at this size (0: never)
     wait_margin_s: float = bounded(5.0, ge=0.0)  # on_late=wait: extra wall time before giving up

@@ -22,7 +22,7 @@ def make_backend(backend_cfg, tier: str, cognition_cfg=None) -> LLMBackend:
         if tier == "edge":
             return RuleEdgeBackend(float(backend_cfg.get("rule_example_blend", 0.5)), "rule-edge")
         frac = float(cognition_cfg.haps_near_quota_fraction) if cognition_cfg is not None else 0.8
-        rule = str(cognition_cfg.get("haps_rule", "offload")) if cognition_cfg is not None else "offload"
+        rule = "near_quota" if cognition_cfg is None else str(cognition_cfg.get("haps_rule", "near_quota"))
         return RuleHapsBackend(frac, "rule-haps", rule)
     if kind == "openai":
         return OpenAIBackend.from_config(backend_cfg)

@@ -28,7 +28,7 @@ _STATE = re.compile(
 _STATE_HEAD = "[Current State]"
 _EXAMPLES_HEAD = "[Historical Example"
 _EXAMPLES_LINE = "\n" + _EXAMPLES_HEAD
-_KEY = methodcaller("group", 1, 2, 3, 4)  # a state match -> (target, neighbour or None, link, examples or None)
+_KEY = methodcaller("group", 1, 2, 3, 4)  # a match -> (target, neighbour or None, link, examples or None)
 _LOADS = re.compile(r"Node loads \(associated UAVs / quota\): ([^\n]*?)\. HAPS backhaul")
 _LOAD_ITEM = re.compile(r"(\S+) (\d+)/(\d+)")
 _BACKHAUL = re.compile(r"HAPS backhaul in use: ([0-9.]+) of ([0-9.]+) Mbps")
@@ -36,14 +36,15 @@ _ZONE_ITEM = re.compile(r"Z(\d+) \((?:home (\S+)|no TBS)\) (\d+)")
 _ZONES = re.compile(r"UAVs per zone: ([^\n]*)\.")
 UNREADABLE = "I cannot read the current state."
 
-EDGE_TABLE = {  # (neighbour zone, link, target) -> (α1 transit, α2 network, α3 safety); None = any
-    ("Critical", None, None): (0.1, 0.05, 0.85),
-    ("Warning", None, None): (0.6, 0.1, 0.3),
-    ("Safe", "Hand-over", None): (0.6, 0.25, 0.15),
+# (neighbour zone, link, target) -> (α1 transit, α2 network, α3 safety); None = any. The rows follow the
+# paper's reflection logic, untuned (docs/modeling/cognition.md): safety up near a neighbour, reliability
+# up on a degraded link or a handover, transit (Table I's α) otherwise.
+EDGE_TABLE = {
+    ("Critical", None, None): (0.1, 0.05, 0.85),  # safety dominant
+    ("Warning", None, None): (0.2, 0.1, 0.7),  # the paper's example (prompt box)
+    ("Safe", "Hand-over", None): (0.6, 0.25, 0.15),  # reliability up, taken from transit
     ("Safe", "Degraded", None): (0.6, 0.25, 0.15),
-    ("Safe", "Stable", "Near"): (0.8, 0.05, 0.15),
-    ("Safe", "Stable", "Approaching"): (0.77, 0.08, 0.15),
-    ("Safe", "Stable", "Far"): (0.77, 0.08, 0.15),
+    ("Safe", "Stable", None): (0.77, 0.08, 0.15),  # Table I's α normalized
 }
 
 
@@ -144,7 +145,7 @@ class RuleHapsBackend(LLMBackend):
 
     RULES = ("near_quota", "breach", "offload")
 
-    def __init__(self, near_quota_fraction: float = 0.8, model: str = "rule-haps", rule: str = "offload"):
+    def __init__(self, near_quota_fraction: float = 0.8, model: str = "rule-haps", rule: str = "near_quota"):
         if not 0.0 < near_quota_fraction <= 1.0:
             raise ValueError(f"haps_near_quota_fraction must be in (0, 1], got {near_quota_fraction}")
         if rule not in self.RULES:
