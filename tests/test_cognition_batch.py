@@ -206,7 +206,8 @@ def test_rule_answer_cache_is_exact_and_bounded():
 
 
 _S = "[Current State]: Distance to target is Near. Neighbor UAV-7 is in the Critical zone (3.1m). Network link to TBS-2 is Degraded."
-_E = "[Historical Example]: When Neighbor was Critical and Link was Degraded, optimal weights were (0.1, 0.25, 0.65) to x."
+_E = ("[Historical Example]: When Neighbor was Critical and Link was Degraded, optimal weights were "
+      "(0.1, 0.25, 0.65) to x.")
 
 
 _CRITICAL = "[0.1, 0.05, 0.85]"  # the table's Critical row
@@ -219,9 +220,10 @@ _NO_NEIGHBOUR = _S.replace("Neighbor UAV-7 is in the Critical zone (3.1m)", "No 
     ("\n".join([EDGE_ROLE, _S, _E, "[Task]: t"]), _CRITICAL, _BLENDED),  # the built layout
     ("\n".join([EDGE_ROLE, _S, _E]), _CRITICAL, _BLENDED),  # examples last
     ("\n".join([EDGE_ROLE, _S + " more", _E]), _CRITICAL, _BLENDED),  # text after the state
-    ("\n".join([EDGE_ROLE, "[Current State]: junk. " + _S[17:], _E]), _CRITICAL, _BLENDED),  # later in the line
+    ("\n".join([EDGE_ROLE, "[Current State]: junk. " + _S[17:], _E]), _CRITICAL, _BLENDED),  # later on
     # a state line cut short: the rest is on the next line (the state must be on one line)
-    ("\n".join([EDGE_ROLE, _S[:_S.index("(") + 5], "x). Network link to HAPS is Stable.", _E]), _UNREAD, _UNREAD),
+    ("\n".join([EDGE_ROLE, _S[:_S.index("(") + 5], "x). Network link to HAPS is Stable.", _E]),
+     _UNREAD, _UNREAD),
     ("\n".join([EDGE_ROLE, _NO_NEIGHBOUR, _E]), "[0.6, 0.25, 0.15]", "[0.6, 0.25, 0.15]"),  # Safe, Degraded
     ("\n".join([EDGE_ROLE, _S, "[Task]: t", _E]), _CRITICAL, _BLENDED),  # examples not next
     ("\n".join([EDGE_ROLE, _E, _S]), _CRITICAL, _BLENDED),  # examples first

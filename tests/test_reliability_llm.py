@@ -294,8 +294,9 @@ def test_evaluation_starts_from_the_training_breaker(tmp_path):
 
     with FakeChatServer(lambda req, i: Reply(status=500)) as server:
         cfg = compose(["method=hier_llm", "train=smoke", "scenario.num_uavs=3", "llm=openai",
-                       "llm.haps.backend=rule", f"llm.edge.base_url={server.base_url}", "llm.edge.max_retries=0",
-                       "cognition.trigger=always", "train.eval_seeds=[7]", "train.eval_duration_s=10"])
+                       "llm.haps.backend=rule", f"llm.edge.base_url={server.base_url}",
+                       "llm.edge.max_retries=0", "cognition.trigger=always", "train.eval_seeds=[7]",
+                       "train.eval_duration_s=10"])
         summary = run_experiment(cfg, tmp_path / "run")
     edge = summary["llm"]["edge"]
     assert edge["degraded"] == 1 and edge["failures"] == edge["calls"] and edge["skipped"] > 0
@@ -352,7 +353,8 @@ def test_the_transcript_and_the_tier_counters_agree(tmp_path):
         cfg = compose(["method=hier_llm", "train=smoke", "scenario.num_uavs=3", "llm=openai",
                        f"llm.edge.base_url={server.base_url}", f"llm.haps.base_url={server.base_url}",
                        "llm.edge.max_retries=0", "llm.haps.max_retries=0", "llm.edge.timeout_s=0.3",
-                       "llm.haps.timeout_s=0.3", "cognition.breaker_wait_budget_s=1", "cognition.wait_margin_s=0.2",
+                       "llm.haps.timeout_s=0.3", "cognition.breaker_wait_budget_s=1",
+                       "cognition.wait_margin_s=0.2",
                        "train.eval_seeds=[7,8]", "train.eval_duration_s=6"])
         summary = run_experiment(cfg, tmp_path / "run")
     counts = llm_counts(tmp_path / "run")

@@ -267,8 +267,8 @@ class CognitiveSwarmEnv:
     def _refresh_quiet(self) -> None:
         """The info keys of a quiet step (see :meth:`_quiet_step`), rebuilt when they change."""
         self._quiet_extra = dict(llm_edge_calls=0, llm_haps_calls=0, haps_macro_step=False,
-                                 haps_macro_reward=self.haps_macro_reward, haps_directives=self.haps_directives,
-                                 llm_failures_step=0)
+                                 haps_macro_reward=self.haps_macro_reward,
+                                 haps_directives=self.haps_directives, llm_failures_step=0)
 
     def _ticks(self, step: int, ended: np.ndarray) -> dict:
         extra: dict[str, Any] = {"llm_edge_calls": 0, "llm_haps_calls": 0, "haps_macro_step": False}
@@ -457,7 +457,8 @@ class CognitiveSwarmEnv:
                 self._record(r, None, None)
                 continue
             c = r.completion
-            p = self.haps.parse(c.text) if r.status == "apply" and c is not None and c.text is not None else None
+            answered = r.status == "apply" and c is not None and c.text is not None
+            p = self.haps.parse(c.text) if answered else None
             outcome = p.status if p is not None else ("error" if r.status == "apply" else r.status)
             ok = p is not None and p.ok
             self.haps_breaker.record_resolved(int(ok), [] if ok else [(r, outcome)])
