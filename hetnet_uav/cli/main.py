@@ -365,7 +365,7 @@ BENCH_MODULES = {
     "train": "hetnet_uav.learn.bench",
     "llm": "hetnet_uav.cognition.bench",
     "references": "hetnet_uav.learn.reference_bench",
-    "learn": "hetnet_uav.learn.bench_learn",
+    "learn": "hetnet_uav.experiment.bench_learn",
 }
 
 

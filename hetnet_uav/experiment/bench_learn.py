@@ -18,7 +18,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .reference_bench import METRICS, evaluate_references, summarize
+from hetnet_uav.learn.reference_bench import METRICS, evaluate_references, summarize
 
 TABLE = ("reached", "transport", "survival", "comm", "ho_prob", "collision", "over_quota")
 
