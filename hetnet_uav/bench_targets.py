@@ -4,7 +4,8 @@ Each target names a record (``bench``, ``num_uavs``; any backend unless given), 
 and a threshold; :func:`annotate` adds ``record["target"]``, e.g. ``">= 100k (M = 1000): met"``.
 A threshold may be another record of the same run (``env_step_cpu`` at M = 3000 against
 the M = 300 figure: flat per-UAV cost) with a fallback when that record is absent.
-Sources: the README's Benchmarks table (M = 30) and issue 14 (swarms of 1000+ UAVs).
+Sources: the first speed targets at M = 30 and issue 14 (swarms of 1000+ UAVs); the current figure
+beside each target, and the command that measures it, are in docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -38,16 +39,16 @@ class Target:
 
 
 TARGETS = (
-    Target("sim_step", 30, ">=", 300e3, "dyn", source="README"),
+    Target("sim_step", 30, ">=", 300e3, "dyn", source="M = 30"),
     Target("sim_step_cpu", 1000, ">=", 300e3, "dyn", source="issue 14"),
-    Target("sim_step", 30, ">=", 3e3, "pybullet", source="README"),
-    Target("radio_step", 30, ">=", 200e3, source="README"),
-    Target("env_step", 30, ">=", 20e3, "dyn", source="README"),
+    Target("sim_step", 30, ">=", 3e3, "pybullet", source="M = 30"),
+    Target("radio_step", 30, ">=", 200e3, source="M = 30"),
+    Target("env_step", 30, ">=", 20e3, "dyn", source="M = 30"),
     Target("env_step_cpu", 1000, ">=", 100e3, "dyn", source="issue 14"),
     # flat per-UAV cost: M = 3000 at least the M = 300 figure (101k: the issue's measurement),
     # from windows the two M measured in turns (a drifting host skews M measured one after the other)
     Target("env_step_cpu_best", 3000, ">=", 101e3, "dyn", same_run_m=300, source="issue 14"),
-    Target("cognition_overhead_threshold", 30, "<=", 10.0, source="README"),
+    Target("cognition_overhead_threshold", 30, "<=", 10.0, source="M = 30"),
     Target("cognition_overhead_threshold", 1000, "<=", 15.0, source="issue 14"),
 )
 

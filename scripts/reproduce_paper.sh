@@ -3,11 +3,11 @@
 #
 #   scripts/reproduce_paper.sh [quick|paper] [OUT_DIR]
 #
-#   quick  small budgets, 3 seeds, a subset of the B and M points: <= 30 min on 2 cores
-#   readme the README gallery: Fig. 3a/3b at train=paper (3 seeds), Fig. 3c/3d sweeps at 5e5 UAV
-#          transitions, one seed (each figure drawn from its own sweep: the budgets differ)
-#   paper  train=paper, 3 seeds, B = 0..8 and M = 5..30 as in the paper (days on 2 cores;
-#          use LAUNCHER=ray_cluster or LAUNCHER=slurm on a cluster)
+#   quick  small budgets, 3 seeds, a subset of the B and M points
+#   readme the previous README gallery (docs/results.md): Fig. 3a/3b at train=paper (3 seeds),
+#          Fig. 3c/3d sweeps at 5e5 UAV transitions, one seed (each figure from its own sweep)
+#   paper  train=paper, 3 seeds, B = 0..8 and M = 5..30 as in the paper (days on 2 cores:
+#          docs/benchmarks.md; use LAUNCHER=ray_cluster or LAUNCHER=slurm on a cluster)
 #
 # fig3a's runs (M = 20, B = 4) are also Fig. 3b's, and the M = 20, B = 4 point of Fig. 3c and
 # Fig. 3d: that setting is trained once (in fig3a) and left out of the fig3c / fig3d sweeps;
@@ -26,7 +26,7 @@ extra=(${EXTRA:-})
 
 case "${profile}" in
   quick)
-    # Budgets measured on the 2-core machine (see README): 3 seeds (with 2, the t quantile
+    # Small budgets: 3 seeds (with 2, the t quantile
     # 12.7 makes every band useless), 3 extra B and M values; eval lasts 2 T_max so that
     # flights surviving to T_max are in eval.csv, not only crashes.
     seeds="0,1,2"
@@ -36,9 +36,9 @@ case "${profile}" in
             train.checkpoint_every_uav_steps=40000 train.tensorboard=false train.progress=log)
     ;;
   readme)
-    # The README gallery: Fig. 3a/3b at train=paper (3 seeds); the Fig. 3c/3d sweeps at 5e5 UAV
-    # transitions, one seed, DDQN and hier_llm beside the four references (Envelope left out of
-    # the sweeps: its paper-profile jobs take ~25 min each on 2 cores).
+    # The previous README gallery (docs/results.md): Fig. 3a/3b at train=paper (3 seeds); the
+    # Fig. 3c/3d sweeps at 5e5 UAV transitions, one seed, DDQN and hier_llm beside the four
+    # references (Envelope, the slowest learner, left out of the sweeps).
     seeds="0,1,2"
     sweep_seeds="0"
     tbs_values="0,2,4,8"

@@ -1,4 +1,4 @@
-# Minutes on a laptop: ~2.5 min for ddqn at M = 20 on 2 cores, evaluation included.
+# A short learning budget, the default (job times: docs/benchmarks.md, "Whole jobs").
 profile: quick
 total_uav_steps: 1000000
 checkpoint_every_uav_steps: 250000

@@ -11,7 +11,7 @@ template: |
 
   == Options ==
     run_dir=DIR   the run directory (required)
-    gif=true      also write an animated GIF (takes about a minute; progress is shown)
+    gif=true      also write an animated GIF (slower than the PNG; progress is shown)
 
   == Outputs ==
     DIR/figures/trajectory_3d.png (and trajectory_3d.gif); the files written are printed

@@ -18,7 +18,7 @@ template: |
     learner    ddqn, envelope                   lr, gamma, buffer, epsilon (set by method)
     cognition  default                          T_LLM, T_HAPS, latencies, reflection trigger
     llm        rule, openai, replay             LLM backend (rule: offline stand-in, not an LLM)
-    train      quick, smoke, paper              budget: smoke seconds, quick minutes, paper hours
+    train      quick, smoke, paper              budget: smoke (tests), quick (default), paper
     +exp       m5..m30, tbs0..tbs8, fig3a..d    set M or B; fig3*: the paper's sweeps (with -m)
 
   == Useful overrides ==
