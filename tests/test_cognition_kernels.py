@@ -7,8 +7,7 @@ from hetnet_uav.cognition.edge_agent import EdgeAgents
 from hetnet_uav.cognition.kernels import semantic_codes_kernel
 from hetnet_uav.cognition.memory import FewShotMemory
 from hetnet_uav.cognition.semantics import SemanticThresholds, discretize
-from hetnet_uav.env.kernels import nearest_neighbours_compiled
-from hetnet_uav.env.observation import nearest_neighbours
+from hetnet_uav.env.neighbours import nearest_neighbours, nearest_neighbours_compiled
 from cognition_helpers import cfg_for
 
 needs_numba = pytest.mark.skipif(semantic_codes_kernel is None, reason="numba not installed")

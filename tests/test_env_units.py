@@ -11,7 +11,8 @@ from hetnet_uav.config import compose
 from hetnet_uav.env.actions import HybridActionCodec
 from hetnet_uav.env.haps import OFFLOAD, RECALL, HapsDirectives, meta_observation
 from hetnet_uav.env.metrics import EpisodeAccumulator, crash_cause_codes
-from hetnet_uav.env.observation import ObservationBuilder, ObservationInputs, nearest_neighbours
+from hetnet_uav.env.neighbours import nearest_neighbours
+from hetnet_uav.env.observation import ObservationBuilder, ObservationInputs
 from hetnet_uav.env.reward import RewardModel, check_simplex, project_to_simplex, scalarize
 from hetnet_uav.env.zones import ZoneMap
 

@@ -22,21 +22,38 @@ def _lint(root: Path) -> subprocess.CompletedProcess:
                           check=False)
 
 
+def _copy_package(dest: Path) -> None:
+    """The package's sources and pyproject.toml under ``dest`` (not the config tree: not linted)."""
+    shutil.copytree(ROOT / "hetnet_uav", dest / "hetnet_uav", symlinks=True,
+                    ignore=shutil.ignore_patterns("__pycache__", "conf"))
+    shutil.copy(ROOT / "pyproject.toml", dest / "pyproject.toml")
+
+
 def test_layer_contract_is_kept():
     out = _lint(ROOT)
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "1 kept, 0 broken" in out.stdout
+    assert "2 kept, 0 broken" in out.stdout
 
 
 def test_an_upward_import_breaks_the_contract(tmp_path):
     # A copy of the package where env imports learn (a layer above it): the same check must fail
     # and name the import, so a green test above means the contract is really read.
-    shutil.copytree(ROOT / "hetnet_uav", tmp_path / "hetnet_uav", symlinks=True,
-                    ignore=shutil.ignore_patterns("__pycache__", "conf"))
-    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    _copy_package(tmp_path)
     core = tmp_path / "hetnet_uav" / "env" / "core.py"
     core.write_text(core.read_text() + "\n\ndef _upward():\n    from hetnet_uav.learn import factory  # noqa\n")
     out = _lint(tmp_path)
     assert out.returncode == 1, out.stdout + out.stderr
-    assert "0 kept, 1 broken" in out.stdout
+    assert "1 kept, 1 broken" in out.stdout
     assert "hetnet_uav.env.core -> hetnet_uav.learn.factory" in out.stdout
+
+
+def test_the_neighbour_search_import_circle_stays_closed(tmp_path):
+    # env.kernels importing the observation again (the circle env.neighbours ended) breaks the
+    # env contract
+    _copy_package(tmp_path)
+    kern = tmp_path / "hetnet_uav" / "env" / "kernels.py"
+    kern.write_text(kern.read_text() + "\n\ndef _circle():\n    from .observation import ObservationBuilder  # noqa\n")
+    out = _lint(tmp_path)
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert "1 kept, 1 broken" in out.stdout
+    assert "hetnet_uav.env.kernels -> hetnet_uav.env.observation" in out.stdout

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from hetnet_uav.config import compose
-from hetnet_uav.env.kernels import k_nearest_kernel, nearest_neighbours_compiled
-from hetnet_uav.env.observation import nearest_neighbours
+from hetnet_uav.env.kernels import k_nearest_kernel
+from hetnet_uav.env.neighbours import nearest_neighbours, nearest_neighbours_compiled
 from hetnet_uav.sim import kernels as sk
 from hetnet_uav.sim.airspace import Airspace
 

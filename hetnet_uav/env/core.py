@@ -17,21 +17,11 @@ from gymnasium import spaces
 
 from .actions import HybridActionCodec
 from .haps import DIRECTIVE_NAMES, HapsDirectives, meta_observation
-from .kernels import nearest_neighbours_compiled
 from .metrics import EpisodeAccumulator, crash_cause_codes
-from .observation import ObservationBuilder, ObservationInputs, nearest_neighbours
+from .neighbours import NeighbourCache, nearest_neighbours
+from .observation import ObservationBuilder, ObservationInputs
 from .reward import CRASH_CAUSES, RewardModel, check_simplex, scalarize
 from .zones import ZoneMap
-
-try:
-    from hetnet_uav.radio.kernels import rows_equal_except
-    from hetnet_uav.sim.kernels import knn_update
-except ImportError:  # pragma: no cover - no numba
-    knn_update = rows_equal_except = None
-
-# respawns of more slots than this in one step: a new grid search is cheaper than the update
-# (measured: at M = 3,000 the update of 32 moved slots costs about half a new search)
-_KNN_UPDATE_MAX_MOVED = 32
 
 
 class SwarmEnv:
@@ -104,7 +94,8 @@ class SwarmEnv:
         self._override_on = False
         self._zone = np.zeros(self.num_uavs, dtype=np.int64)
         self._last_sim = None
-        self._nb_pos = self._nb = None  # neighbour search cache (see _neighbours)
+        # one neighbour search per state, shared by reward, observation and snapshot (env.neighbours)
+        self._nb_cache = NeighbourCache(max(1, self.obs_builder.k), self.obs_builder.range_m)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -179,26 +170,10 @@ class SwarmEnv:
         :meth:`snapshot` share them (recomputed when the positions changed).
 
         :param moved: slots that alone moved since the last search (the respawned ones): a
-            few are updated in O(M) each (``knn_update``) instead of a new O(M) grid search.
+            few are updated in O(M) each instead of a new O(M) grid search
+            (:class:`~hetnet_uav.env.neighbours.NeighbourCache`).
         """
-        pos = np.asarray(self.swarm.pos_m, dtype=np.float64)
-        if (moved is not None and self._nb_pos is not None and knn_update is not None
-                and 0 < moved.size <= min(_KNN_UPDATE_MAX_MOVED, self.num_uavs // 16)):
-            moved = np.ascontiguousarray(moved, dtype=np.int64)
-            skip = np.zeros(self.num_uavs, dtype=bool)
-            skip[moved] = True
-            if rows_equal_except(pos, self._nb_pos, skip):  # no copies of row selections
-                idx, dist = self._nb[0].copy(), self._nb[1].copy()
-                knn_update(pos, moved, idx, dist)
-                self._nb, self._nb_pos = (idx, dist, dist <= self.obs_builder.range_m), pos.copy()
-                return self._nb
-        if self._nb_pos is not None and np.array_equal(pos, self._nb_pos):
-            return self._nb
-        prev = None if self._nb_pos is None else (self._nb_pos, self._nb[0], self._nb[1])  # a warm start
-        self._nb = nearest_neighbours_compiled(pos, max(1, self.obs_builder.k), self.obs_builder.range_m,
-                                               prev=prev)
-        self._nb_pos = pos.copy()
-        return self._nb
+        return self._nb_cache.search(self.swarm.pos_m, moved)
 
     def _observe(self, radio_pos=None, moved=None, rows=None) -> np.ndarray:
         """Observations of the current state; ``moved``: only these slots moved since the

@@ -1,11 +1,12 @@
-"""Compiled (numba) observation builder and K-nearest-neighbour search, same numbers as the numpy path.
+"""Compiled (numba) observation builder and brute-force K-nearest kernel, same numbers as the numpy path.
 
 ``build_obs_kernel`` fills the ``(M, obs_dim)`` float32 observation (or the rows asked for) from the K
-nearest neighbours that :func:`nearest_neighbours_compiled` finds: below
-``KNN_GRID_MIN_UAVS`` by brute force (insertion into a K-long sorted list per UAV, ties to
-the lower index, like the stable argsort of
-:func:`~hetnet_uav.env.observation.nearest_neighbours`), above it over a uniform grid
-(:func:`hetnet_uav.sim.kernels.knn_grid`, O(M) per step; same result).
+nearest neighbours that :func:`hetnet_uav.env.neighbours.nearest_neighbours_compiled` finds.
+``k_nearest_kernel`` is that search's brute-force path for small swarms (insertion into a K-long
+sorted list per UAV, ties to the lower index, like the stable argsort of the numpy reference
+:func:`hetnet_uav.env.neighbours.nearest_neighbours`). The kernels live in this file because
+numba keeps its disk cache per source file; the search itself (reference, dispatch, cache) is in
+:mod:`hetnet_uav.env.neighbours`, which imports them: this module imports nothing of the env.
 """
 
 from __future__ import annotations
@@ -128,38 +129,3 @@ def _k_nearest(pos, k, nb_idx, nb_dist):  # pragma: no cover - compiled
 
 
 k_nearest_kernel = njit(cache=True)(_k_nearest) if njit is not None else None
-
-
-KNN_GRID_MIN_UAVS = 48  # from here on the grid search is faster than the O(M^2) loop (bench env)
-
-
-def nearest_neighbours_compiled(pos_m: np.ndarray, k: int, sensing_range_m: float, grid: bool | None = None,
-                                prev=None):
-    """Compiled twin of :func:`~hetnet_uav.env.observation.nearest_neighbours` (same
-    ``(idx, dist_m, mask)`` result, ~20x faster at M = 30); numpy fallback without numba.
-
-    :param grid: search over a uniform grid (True), by brute force (False); None: the grid
-        from ``KNN_GRID_MIN_UAVS`` UAVs on.
-    :param prev: ``(pos_m (M, 3), idx (M, K), dist_m (M, K))`` of the last search, to start the
-        grid search from (:func:`~hetnet_uav.sim.kernels.knn_grid_warm`; the same result).
-    """
-    if k_nearest_kernel is None:  # pragma: no cover
-        from .observation import nearest_neighbours
-
-        return nearest_neighbours(pos_m, k, sensing_range_m)
-    pos = np.ascontiguousarray(pos_m, dtype=np.float64)
-    m = pos.shape[0]
-    idx = np.empty((m, k), dtype=np.int64)
-    dist = np.empty((m, k))
-    if grid if grid is not None else m >= KNN_GRID_MIN_UAVS:
-        from hetnet_uav.sim.kernels import knn_grid, knn_grid_warm
-
-        if prev is not None and prev[0].shape == pos.shape and prev[1].shape == (m, k) == prev[2].shape:
-            prev_pos, prev_idx, prev_dist = (np.ascontiguousarray(a, dtype=t)
-                                             for a, t in zip(prev, (np.float64, np.int64, np.float64)))
-            knn_grid_warm(pos, int(k), idx, dist, prev_pos, prev_idx, prev_dist)
-        else:
-            knn_grid(pos, int(k), idx, dist)
-    else:
-        k_nearest_kernel(pos, int(k), idx, dist)
-    return idx, dist, dist <= sensing_range_m

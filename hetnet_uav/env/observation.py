@@ -37,6 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .neighbours import nearest_neighbours, nearest_neighbours_compiled
+
 GROUP_ORDER = (
     "own_state", "attitude", "target", "neighbours", "link",
     "node_measurements", "node_loads", "weights", "haps_directive", "target_near", "target_boundary",
@@ -87,32 +89,6 @@ def estimated_rate_mbps(sinr_db, serving, load, bandwidth_hz, haps_index: int, h
         rate = bw[None, :] / users * np.log2(1.0 + 10.0 ** (sinr_db / 10.0))
     rate[:, haps_index] = np.minimum(rate[:, haps_index], float(haps_capacity_bps) / users[:, haps_index])
     return rate * 1e-6
-
-
-def nearest_neighbours(pos_m: np.ndarray, k: int, sensing_range_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The K nearest other UAVs of every UAV, vectorized over the (M, M) distance matrix.
-
-    :param pos_m: (M, 3) positions [m].
-    :param k: K, neighbours per UAV.
-    :param sensing_range_m: neighbours farther than this are masked out.
-    :return: ``idx (M, K)`` int (index of the neighbour, -1 if none), ``dist_m (M, K)``
-        (inf if none), ``mask (M, K)`` bool (within range), nearest first (ties: lower index).
-    """
-    m = pos_m.shape[0]
-    kk = min(k, m - 1)
-    if kk <= 0 or k <= 0:
-        return np.full((m, k), -1, dtype=np.int64), np.full((m, k), np.inf), np.zeros((m, k), dtype=bool)
-    diff = pos_m[None, :, :] - pos_m[:, None, :]
-    d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-    d.flat[:: m + 1] = np.inf
-    rows = np.arange(m)[:, None]
-    # a full stable sort: argpartition would pick an arbitrary index among equal K-th distances
-    near = np.argsort(d, axis=1, kind="stable")[:, :kk]
-    dist = d[rows, near]
-    if kk < k:
-        near = np.concatenate([near, np.full((m, k - kk), -1, dtype=near.dtype)], axis=1)
-        dist = np.concatenate([dist, np.full((m, k - kk), np.inf)], axis=1)
-    return near.astype(np.int64, copy=False), dist, dist <= sensing_range_m
 
 
 class ObservationBuilder:
@@ -235,8 +211,6 @@ class ObservationBuilder:
             nb_idx, nb_dist = np.empty((m, k), dtype=np.int64), np.empty((m, k))  # not read
         else:
             if neighbours is None:
-                from .kernels import nearest_neighbours_compiled
-
                 neighbours = nearest_neighbours_compiled(x.pos_m, k, self.range_m)
             nb_idx = np.ascontiguousarray(neighbours[0][:, :k], dtype=np.int64)
             nb_dist = np.ascontiguousarray(neighbours[1][:, :k], dtype=np.float64)

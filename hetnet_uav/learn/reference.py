@@ -170,7 +170,7 @@ class ScriptedPolicy(_ReferencePolicy):
         choice[dist <= 0.5 * self.target_radius_m] = self.hover
         if not self.avoid or core.num_uavs < 2:
             return choice
-        from hetnet_uav.env.kernels import nearest_neighbours_compiled
+        from hetnet_uav.env.neighbours import nearest_neighbours_compiled
 
         k = min(4, core.num_uavs - 1)
         nb_idx, nb_dist, nb_ok = nearest_neighbours_compiled(pos, k, self.avoid_range_m)
