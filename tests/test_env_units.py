@@ -12,9 +12,18 @@ from hetnet_uav.env.actions import HybridActionCodec
 from hetnet_uav.env.haps import OFFLOAD, RECALL, HapsDirectives, meta_observation
 from hetnet_uav.env.metrics import EpisodeAccumulator, crash_cause_codes
 from hetnet_uav.env.neighbours import nearest_neighbours
-from hetnet_uav.env.observation import ObservationBuilder, ObservationInputs
+from hetnet_uav.env.observation import ObservationBuilder as _ObservationBuilder
+from hetnet_uav.env.observation import ObservationInputs
 from hetnet_uav.env.reward import RewardModel, check_simplex, project_to_simplex, scalarize
 from hetnet_uav.env.zones import ZoneMap
+
+# hover, +x, -x, +y, -y, +z, -z at 12 / 4 m/s: the default observation's primitive_clearance needs them
+PRIMS = [[0, 0, 0], [12, 0, 0], [-12, 0, 0], [0, 12, 0], [0, -12, 0], [0, 0, 4], [0, 0, -4]]
+
+
+def ObservationBuilder(*args, **kwargs):  # noqa: N802 - the builder with the default primitives
+    kwargs.setdefault("primitive_velocity_mps", PRIMS)
+    return _ObservationBuilder(*args, **kwargs)
 
 
 @pytest.fixture(scope="module")
@@ -167,7 +176,7 @@ def test_observation_groups_switch_and_clip(cfg, use_numba):
 
     oc = OmegaConf.merge(cfg.env.observation, {"neighbours": False, "node_measurements": False, "clip": 1.0,
                                                "use_numba": use_numba, "node_rates": True, "target_boundary": False,
-                                               "neighbour_approach": False})
+                                               "neighbour_approach": False, "primitive_clearance": False})
     b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 3)
     b.set_rate_model(20e6, haps_index=2, haps_capacity_bps=100e6)
     assert b.obs_dim == 6 + 4 + 4 + 3 + 3 + 3 + 3 + 3
@@ -190,8 +199,7 @@ def test_compiled_observation_equals_numpy(cfg, m, k, attitude):
     oc = OmegaConf.merge(cfg.env.observation, {"num_neighbours": k, "attitude": attitude, "node_rates": True,
                                                 "target_boundary": True, "neighbour_approach": True,
                                                 "primitive_clearance": True})
-    prims = [[0, 0, 0], [12, 0, 0], [-12, 0, 0], [0, 12, 0], [0, -12, 0], [0, 0, 4], [0, 0, -4]]
-    b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 5, primitive_velocity_mps=prims)
+    b = ObservationBuilder(oc, [1000.0, 1000.0, 300.0], 5)
     b.set_rate_model(20e6, haps_index=4, haps_capacity_bps=100e6)
     rng = np.random.default_rng(m)
     q = rng.normal(size=(m, 4))
@@ -240,8 +248,12 @@ def test_progress_shaping_and_arrival_hand_computed(cfg):
 
 
 def test_warning_zone_penalty_hand_computed(cfg):
-    """Safety objective: rho_crash * crash - 10 * (1 - d_nn / (3 d_safe))+ with d_safe = 5 m."""
-    rm = RewardModel(cfg.env.reward)
+    """Safety objective with the distance-only Warning zone (proximity_horizon_s = 0, penalty -10):
+    rho_crash * crash - 10 * (1 - d_nn / (3 d_safe))+ with d_safe = 5 m."""
+    from omegaconf import OmegaConf
+
+    rm = RewardModel(OmegaConf.merge(cfg.env.reward, {"proximity_penalty": -10.0, "proximity_horizon_s": 0.0,
+                                                      "proximity_of": "state"}))
     depth = rm.proximity(np.array([2.0, 5.0, 10.0, 15.0, 40.0, np.inf]), 5.0)
     np.testing.assert_allclose(depth, [1 - 2 / 15, 2 / 3, 1 / 3, 0.0, 0.0, 0.0])
     v = rm.vector(np.zeros(2), np.zeros(2), np.array([1.0, 0.0]), rm.proximity(np.array([4.0, 10.0]), 5.0))
