@@ -49,9 +49,9 @@ def llm_counts(run_dir: Path) -> dict[str, tuple[int, int]]:
     return {k: (v[0], v[1]) for k, v in out.items()}
 
 
-def eval_metrics(run_dir: Path) -> tuple[int, dict[str, float]]:
-    """(rows, column means) of ``eval.csv``; (0, {}) when it is missing or empty."""
-    path = run_dir / "eval.csv"
+def eval_metrics(run_dir: Path, name: str = "eval.csv") -> tuple[int, dict[str, float]]:
+    """(rows, column means) of ``eval.csv`` (or another evaluation file); (0, {}) when it is missing or empty."""
+    path = run_dir / name
     if not path.is_file() or path.stat().st_size == 0:
         return 0, {}
     import pandas as pd
@@ -63,10 +63,15 @@ def eval_metrics(run_dir: Path) -> tuple[int, dict[str, float]]:
     return len(df), {k: float(df[k].mean()) for k, _, _ in METRICS if k in df and len(df)}
 
 
-def job_summary(command: str, run_dir: Path, wall_s: float, llm: bool, hints: bool = True) -> list[str]:
-    """The closing lines of a train / eval job: the four metrics, LLM failures, where things are."""
+def job_summary(command: str, run_dir: Path, wall_s: float, llm: bool, hints: bool = True,
+                eval_csv: str | None = None) -> list[str]:
+    """The closing lines of a train / eval job: the four metrics, LLM failures, where things are.
+    Every path is quoted for the shell where it needs it (pasting a line's command runs it)."""
+    from hetnet_uav.experiment.checkpoint import sh
+
     run_dir = Path(run_dir).resolve()
-    n, means = eval_metrics(run_dir)
+    name = Path(eval_csv).name if eval_csv else "eval.csv"
+    n, means = eval_metrics(run_dir, name)
     if n:
         metrics = ", ".join(f"{label} {fmt.format(means[k])}" for k, label, fmt in METRICS if k in means)
         head = f"uav-hier {command}: done in {fmt_duration(wall_s)}; eval over {n} flights: {metrics}"
@@ -78,11 +83,28 @@ def job_summary(command: str, run_dir: Path, wall_s: float, llm: bool, hints: bo
         head += f"; LLM failures/calls: {tiers}"
     lines = [head]
     if n:
-        lines.append(f"  wrote {run_dir / 'eval.csv'}")
-    lines.append(f"  run dir: {run_dir}")
+        lines.append(f"  wrote {sh(run_dir / name)}")
+    lines.append(f"  run dir: {sh(run_dir)}")
     if hints:  # a sweep's end names the sweep directory instead
-        lines.append(f"  next: uav-hier figures {run_dir}   uav-hier render run_dir={run_dir} gif=true")
+        lines.append(f"  next: uav-hier figures {sh(run_dir)}   uav-hier render run_dir={sh(run_dir)} gif=true")
     return lines
+
+
+#: Exit code of the last ``-m`` sweep (set by :class:`SweepConsole` at its end; None: no sweep ran).
+SWEEP_EXIT: int | None = None
+
+#: Outcomes that count as a failed sweep job (exit 5), and as a degraded one (exit 4).
+FAILED_OUTCOMES = ("failed", "refused", "interrupted", "unknown")
+
+
+def sweep_exit_code(outcomes: dict[str, int]) -> int:
+    """0 when every job completed; 5 when any failed, was refused or is unaccounted for; else 4 when
+    any completed degraded (LLM calls failed or were skipped) — docs/outputs.md."""
+    if any(outcomes.get(k, 0) for k in FAILED_OUTCOMES):
+        return 5
+    if outcomes.get("completed_degraded", 0):
+        return 4
+    return 0
 
 
 class SweepConsole(Callback):
@@ -93,25 +115,47 @@ class SweepConsole(Callback):
         self._dir: Path | None = None
 
     def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
+        import shutil
+
+        from hetnet_uav.experiment.checkpoint import sh
+
         self._t0 = time.perf_counter()
         self._dir = Path(str(config.hydra.sweep.dir)).expanduser().resolve()
+        shutil.rmtree(self._dir / ".job_outcomes", ignore_errors=True)  # an earlier sweep's into this directory
         launcher = str(config.hydra.launcher.get("_target_", "?")).rsplit(".", 1)[-1]
         n_jobs = config.hydra.launcher.get("n_jobs", None)
         par = f", {n_jobs} at a time" if n_jobs is not None else ""
-        say(f"uav-hier: sweep dir {self._dir} ({launcher}{par})")
+        say(f"uav-hier: sweep dir {sh(self._dir)} ({launcher}{par})")
         sys.stdout.flush()
 
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
+        """Count this sweep's job outcomes (``.job_outcomes/<job>.json``, written by each job, also
+        by one refused before it wrote ``job_status.json``) and set :data:`SWEEP_EXIT`."""
+        global SWEEP_EXIT
+        from hetnet_uav.experiment.checkpoint import sh
+
         if self._dir is None:
             return
         status: dict[str, int] = {}
-        for f in sorted(self._dir.glob("*/job_status.json")):
+        bad: list[str] = []
+        for f in sorted((self._dir / ".job_outcomes").glob("*.json"), key=lambda p: int(p.stem)
+                        if p.stem.isdigit() else -1):
             try:
-                s = str(json.loads(f.read_text()).get("status", "unknown"))
-            except (ValueError, OSError):
-                s = "unknown"
+                rec = json.loads(f.read_text())
+                s = str(rec.get("status", "unknown"))
+            except (ValueError, OSError, AttributeError):
+                rec, s = {}, "unknown"
             status[s] = status.get(s, 0) + 1
+            if s not in ("completed",):
+                bad.append(f"{s}: {sh(rec.get('dir', f.stem))}")
+        code = sweep_exit_code(status)
+        SWEEP_EXIT = code
         counts = ", ".join(f"{v} {k}" for k, v in sorted(status.items())) or "no job status"
-        say(f"uav-hier: sweep done in {fmt_duration(time.perf_counter() - self._t0)}: {counts}")
-        say(f"  sweep dir: {self._dir}")
-        say(f"  next: uav-hier figures {self._dir}")
+        tail = f"; exit {code}" if code else ""
+        say(f"uav-hier: sweep done in {fmt_duration(time.perf_counter() - self._t0)}: {counts}{tail}")
+        for line in bad[:5]:
+            say(f"  {line}")
+        if len(bad) > 5:
+            say(f"  ... and {len(bad) - 5} more (each job's job_status.json)")
+        say(f"  sweep dir: {sh(self._dir)}")
+        say(f"  next: uav-hier figures {sh(self._dir)}")

@@ -15,6 +15,7 @@ atomically (never empty).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -40,11 +41,41 @@ USAGE = "usage: uav-hier <command> [options | hydra overrides...]\n\ncommands:\n
 EXIT_USER_ERROR = 2
 EXIT_NOT_BUILT = 3
 EXIT_DEGRADED = 4
+EXIT_SWEEP_FAILED = 5
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM, as a shell reports it
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (SLURM, Ray, ``timeout`` send it first): handled as Ctrl-C is, with a checkpoint and
+    ``job_status.json`` ``interrupted``; the exit code is 143."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    import signal
+
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one checkpoint: a second SIGTERM while it is written waits
+    raise Terminated()
+
+
+def _install_sigterm():
+    """SIGTERM -> :class:`Terminated` in this (main) thread; returns the previous handler (None: not installed)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 def _err(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
+
+
+def _sh(path) -> str:
+    from hetnet_uav.experiment.checkpoint import sh
+
+    return sh(path)
 
 
 def _debug() -> bool:
@@ -102,10 +133,37 @@ def _final_status(summary) -> tuple[dict, int]:
     return status, code
 
 
-def _task_eval(cfg) -> None:
-    from hetnet_uav.experiment.runner import evaluate_run
+def _task_eval(cfg, setting: dict | None = None, setting_overrides: List[str] | None = None) -> dict:
+    from hetnet_uav.experiment.runner import eval_slug, evaluate_run
 
-    evaluate_run(cfg, run_dir=cfg.run_dir)
+    n = evaluate_run(cfg, run_dir=cfg.run_dir, setting=setting, setting_overrides=setting_overrides)
+    return {"eval_episodes": n, "eval_csv": f"{eval_slug(setting_overrides)}.csv" if setting else "eval.csv"}
+
+
+def _eval_setting(argv: List[str]) -> tuple[dict, List[str]] | str:
+    """``({key: value}, overrides)`` of ``uav-hier eval``'s overrides beyond the evaluation knobs
+    (another setting: shield, M, LLM backend, radio ...), or a one-line error naming a key it cannot apply."""
+    from hetnet_uav.config import UserError, one_line_error
+    from hetnet_uav.experiment.runner import EVAL_KNOBS, eval_setting_changes
+
+    def key(a: str) -> str:
+        return a.split("=", 1)[0].lstrip("+~")
+
+    overrides = [a for a in argv if "=" in a and not a.startswith("-") and key(a) != "run_dir"]
+    knobs = [a for a in overrides if key(a) in EVAL_KNOBS]
+    settings = [a for a in overrides if key(a) not in EVAL_KNOBS and not key(a).startswith(("hydra.", "hydra/"))]
+    if not settings:
+        return {}, []
+    saved = [o for o in _saved_overrides(argv, keep_given=True)]
+    given_knobs = {key(a) for a in knobs}
+    base = [o for o in saved if key(o) not in given_knobs]
+    try:
+        changes = eval_setting_changes(base, _hydra_quoted(knobs), _hydra_quoted(settings))
+    except UserError as exc:
+        return str(exc)
+    except Exception as exc:  # noqa: BLE001 - Hydra's composition errors: one line
+        return one_line_error(exc)
+    return changes, settings
 
 
 def _task_render(cfg) -> None:
@@ -114,7 +172,24 @@ def _task_render(cfg) -> None:
     out = render_run(cfg.run_dir, gif=os.environ.get("UAV_HIER_RENDER_GIF", "0") == "1",
                      progress=str(cfg.train.progress))
     for path in out.values():
-        print(f"uav-hier render: wrote {Path(path).resolve()}", flush=True)
+        print(f"uav-hier render: wrote {_sh(Path(path).resolve())}", flush=True)
+
+
+def _job_outcome(status: str, code: int) -> None:
+    """A sweep job's outcome, for the sweep's end line and exit code (``SweepConsole``): one file per
+    job under ``<sweep dir>/.job_outcomes/``, also for a job that wrote no ``job_status.json``."""
+    from hydra.core.hydra_config import HydraConfig
+
+    from hetnet_uav.experiment.checkpoint import write_json_atomic
+
+    try:
+        hc = HydraConfig.get()
+        out = Path(str(hc.sweep.dir)) / ".job_outcomes"
+        out.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(out / f"{int(hc.job.num)}.json", {"status": status, "exit_code": int(code),
+                                                            "dir": os.getcwd()})
+    except Exception as exc:  # noqa: BLE001 - the sweep's count is a convenience; the job's own files stay
+        _err(f"uav-hier: could not record this sweep job's outcome: {exc}")
 
 
 def _wrap_task(command: str, fn: Callable) -> Callable:
@@ -130,46 +205,77 @@ def _wrap_task(command: str, fn: Callable) -> Callable:
 
         import logging
 
-        from hetnet_uav.experiment.checkpoint import RunDirBusy, RunDirTaken
+        from hetnet_uav.experiment.checkpoint import ResumeRefused, RunDirBusy, RunDirTaken, sh
 
         logging.raiseExceptions = False  # a full disk must not print a logging traceback per message
         multirun = HydraConfig.get().mode == RunMode.MULTIRUN
         status_file = Path(os.getcwd()) / "job_status.json"
         t0 = time.perf_counter()
         summary = None
+        previous = _install_sigterm()
         try:
-            launcher = str(HydraConfig.get().runtime.choices.get("hydra/launcher", "local"))
-            validate_config(cfg, check_hardware=not multirun or launcher in ("local", "basic"))
-            say(f"uav-hier {command}: run dir {Path(os.getcwd()).resolve()}")
-            summary = fn(cfg)
-        except KeyboardInterrupt:
-            _err(f"uav-hier {command}: interrupted; continue with: uav-hier train resume=true run_dir={os.getcwd()}")
+            try:
+                launcher = str(HydraConfig.get().runtime.choices.get("hydra/launcher", "local"))
+                validate_config(cfg, check_hardware=not multirun or launcher in ("local", "basic"))
+                say(f"uav-hier {command}: run dir {sh(Path(os.getcwd()).resolve())}")
+                summary = fn(cfg)
+            finally:
+                if previous is not None:
+                    import signal
+
+                    signal.signal(signal.SIGTERM, previous)
+        except KeyboardInterrupt as exc:
+            term = isinstance(exc, Terminated)
+            why = "terminated (SIGTERM)" if term else "interrupted"
+            here = sh(os.getcwd())
             if command == "train":
-                _write_status(status_file, {"status": "interrupted"})
-            raise SystemExit(EXIT_INTERRUPTED)
+                _err(f"uav-hier {command}: {why}; continue with: uav-hier train resume=true run_dir={here}")
+                _write_status(status_file, {"status": "interrupted", "signal": "SIGTERM" if term else "SIGINT"})
+            else:
+                _err(f"uav-hier {command}: {why}; nothing of it was kept (a finished evaluation's files stay); "
+                     f"run it again with: uav-hier {command} run_dir={here}")
+            code = EXIT_TERMINATED if term else EXIT_INTERRUPTED
+            if multirun:
+                _job_outcome("interrupted", code)
+            raise SystemExit(code)
         except ModuleNotFoundError as exc:
             if not (exc.name or "").startswith("hetnet_uav"):
-                raise SystemExit(_report(exc, command))
+                code = _report(exc, command)
+                if multirun:
+                    _job_outcome("failed", code)
+                    return
+                raise SystemExit(code)
             _err(f"uav-hier {command}: not built yet (needs {exc.name})")
             if command == "train":
                 _write_status(status_file, {"status": "failed", "error": f"needs {exc.name}"})
+            if multirun:
+                _job_outcome("failed", EXIT_NOT_BUILT)
+                return
             raise SystemExit(EXIT_NOT_BUILT)
         except Exception as exc:  # noqa: BLE001 - the CLI boundary: one line, never a traceback
             code = _report(exc, command)
-            # a busy or already-taken directory belongs to another run: its status is not ours to write
-            if command == "train" and not isinstance(exc, (RunDirBusy, RunDirTaken)):
+            # a busy or already-taken directory belongs to another run, and a refused resume left the
+            # run as it was: their status is not this job's to write
+            refused = isinstance(exc, (RunDirBusy, RunDirTaken, ResumeRefused))
+            if command == "train" and not refused:
                 _write_status(status_file, {"status": "failed",
                                             "error": str(exc).splitlines()[0] if str(exc) else type(exc).__name__})
             if not multirun:
                 raise SystemExit(code)
+            _job_outcome("refused" if refused else "failed", code)
             return
         code = 0
+        status = {"status": "completed"}
         if command == "train":
             status, code = _final_status(summary)
             _write_status(status_file, status)
+        if multirun:
+            _job_outcome(str(status.get("status", "completed")), code)
         if command in ("train", "eval"):
             llm = bool(cfg.method.get("edge_llm", False) or cfg.method.get("haps_llm", False))
-            for line in job_summary(command, Path(os.getcwd()), time.perf_counter() - t0, llm, hints=not multirun):
+            out = summary.get("eval_csv") if isinstance(summary, dict) else None
+            for line in job_summary(command, Path(os.getcwd()), time.perf_counter() - t0, llm, hints=not multirun,
+                                    eval_csv=out):
                 say(line)
         if command == "train" and isinstance(summary, dict) and summary.get("llm"):
             from hetnet_uav.experiment.runner import llm_summary_line
@@ -190,11 +296,17 @@ def _run_hydra(command: str, argv: List[str], fn: Callable, extra: List[str] | N
     from hetnet_uav.config import conf_dir, register_configs
 
     extra = list(extra or [])
-    problem = precheck(argv, extra) or _output_problem(command, argv, extra)
+    problem = _output_problem(command, argv, extra)
+    # paths (run_dir, hydra.run.dir, ...) go to Hydra quoted: spaces, non-ASCII, ',' or '=' in them
+    argv, extra = _hydra_quoted(argv), _hydra_quoted(extra)
+    problem = precheck(argv, extra) or problem
     if problem:
         _err(f"uav-hier {command}: {problem}")
         return EXIT_USER_ERROR
     register_configs()
+    from hetnet_uav.cli import console
+
+    console.SWEEP_EXIT = None
     # argv[0] is what Hydra's shell-completion script registers: the program, not "uav-hier train".
     sys.argv = ["uav-hier", *argv, *extra]
     app = hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")(_wrap_task(command, fn))
@@ -204,7 +316,53 @@ def _run_hydra(command: str, argv: List[str], fn: Callable, extra: List[str] | N
         return int(exc.code or 0) if not isinstance(exc.code, str) else 1
     except Exception as exc:  # noqa: BLE001 - Hydra's own argument errors, e.g. -m with --cfg
         return _report(exc, command)
-    return 0
+    return int(console.SWEEP_EXIT or 0)  # a sweep: non-zero when a job failed, was refused or degraded
+
+
+#: Overrides whose value is a file-system path (quoted for Hydra's grammar on the way in).
+PATH_KEYS = ("run_dir", "hydra.run.dir", "hydra.sweep.dir")
+
+
+def unquote(value: str) -> str:
+    """A value with the quotes a user gave for Hydra's grammar (``'/a b'``, ``"/a b"``) removed."""
+    if len(value) >= 2 and value[0] == value[-1] and value[0] in "'\"":
+        q = value[0]
+        return value[1:-1].replace("\\" + q, q)
+    return value
+
+
+def hydra_quote(value: str) -> str:
+    """``value`` as a single-quoted string of Hydra's override grammar (any character, taken literally
+    but for ``${...}`` interpolations)."""
+    import re
+
+    body = re.sub(r"(\\*)'", lambda m: m.group(1) * 2 + "\\'", value)
+    body = re.sub(r"(\\+)$", lambda m: m.group(1) * 2, body)  # a backslash before the closing quote
+    return f"'{body}'"
+
+
+def _path_arg(arg: str) -> tuple[str, str] | None:
+    """``(key, raw path)`` of a path override (its quotes removed), else None."""
+    if "=" not in arg or arg.startswith("-"):
+        return None
+    key, value = arg.split("=", 1)
+    return (key, unquote(value)) if key.lstrip("+~") in PATH_KEYS else None
+
+
+def _unquoted(argv: List[str]) -> List[str]:
+    out = []
+    for a in argv:
+        kv = _path_arg(a)
+        out.append(f"{kv[0]}={kv[1]}" if kv else a)
+    return out
+
+
+def _hydra_quoted(argv: List[str]) -> List[str]:
+    out = []
+    for a in argv:
+        kv = _path_arg(a)
+        out.append(f"{kv[0]}={hydra_quote(kv[1])}" if kv else a)
+    return out
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -223,7 +381,7 @@ def _output_problem(command: str, argv: List[str], extra: List[str]) -> str | No
     args = [*argv, *extra]
 
     def value(key: str) -> str | None:
-        vals = [a.split("=", 1)[1] for a in args if a.split("=", 1)[0].lstrip("+~") == key]
+        vals = [unquote(a.split("=", 1)[1]) for a in args if a.split("=", 1)[0].lstrip("+~") == key]
         return vals[-1] if vals else None
 
     multirun = any(a in ("-m", "--multirun") for a in argv)
@@ -235,6 +393,11 @@ def _output_problem(command: str, argv: List[str], extra: List[str]) -> str | No
     else:
         target = Path(value("hydra.run.dir") or "outputs")
     base = _nearest_existing(target)
+    if not base.is_dir():  # Hydra's makedirs would print a FileExistsError traceback
+        key = "run_dir" if (command in ("eval", "render") or run_dir) else \
+            ("hydra.sweep.dir" if multirun else "hydra.run.dir")
+        return (f"{key}={target} is not a directory: {base} is an existing file; "
+                "choose a directory path (an existing run directory or a new one)")
     if not os.access(base, os.W_OK):
         import errno
 
@@ -245,8 +408,10 @@ def _output_problem(command: str, argv: List[str], extra: List[str]) -> str | No
         truthy = ("true", "True", "1", "yes")
         if (value("overwrite") not in truthy and value("resume") not in truthy
                 and any((d / n).exists() for n in ("checkpoint.json", "episodes.csv", "model.zip"))):
+            from hetnet_uav.experiment.checkpoint import sh
+
             return (f"{d.absolute()} already holds a run; continue it with: uav-hier train resume=true "
-                    f"run_dir={d.absolute()}, or replace it with overwrite=true")
+                    f"run_dir={sh(d.absolute())}, or replace it with overwrite=true")
     return None
 
 
@@ -273,6 +438,7 @@ def _run_dir_overrides(command: str, argv: List[str]) -> List[str] | None:
 
 
 def _cmd_hydra(command: str, argv: List[str]) -> int:
+    argv = _unquoted(argv)  # from here on, path values are raw paths; _run_hydra quotes them for Hydra
     if command == "train":
         if not any(a.startswith("run_dir=") for a in argv):
             return _run_hydra("train", argv, _task_train)
@@ -296,12 +462,19 @@ def _cmd_hydra(command: str, argv: List[str]) -> int:
         return EXIT_USER_ERROR
     # Hydra changes into the run directory, so a relative run_dir must be made absolute first.
     argv = [f"run_dir={Path(a.split('=', 1)[1]).expanduser().resolve()}" if a.startswith("run_dir=") else a for a in argv]
+    task = _task_render
+    if command == "eval":  # overrides of the setting: applied (and recorded) or refused, never ignored
+        found = _eval_setting(argv)
+        if isinstance(found, str):
+            _err(f"uav-hier eval: {found}")
+            return EXIT_USER_ERROR
+        task = functools.partial(_task_eval, setting=found[0], setting_overrides=found[1])
     # The saved run's own overrides come first so that eval sees the trained scenario.
     argv = _saved_overrides(argv) + [a for a in argv]
-    return _run_hydra(command, argv, _task_eval if command == "eval" else _task_render, extra)
+    return _run_hydra(command, argv, task, extra)
 
 
-def _saved_overrides(argv: List[str]) -> List[str]:
+def _saved_overrides(argv: List[str], keep_given: bool = False) -> List[str]:
     run_dirs = [a.split("=", 1)[1] for a in argv if a.startswith("run_dir=")]
     if not run_dirs:
         return []
@@ -311,7 +484,7 @@ def _saved_overrides(argv: List[str]) -> List[str]:
     from omegaconf import OmegaConf
 
     saved = [str(o) for o in OmegaConf.load(path)]
-    given = {a.split("=", 1)[0].lstrip("+~") for a in argv if "=" in a}
+    given = set() if keep_given else {a.split("=", 1)[0].lstrip("+~") for a in argv if "=" in a}
     return [o for o in saved if o.split("=", 1)[0].lstrip("+~") not in given and not o.startswith(("resume=", "run_dir="))]
 
 
@@ -345,13 +518,24 @@ def _cmd_figures(argv: List[str]) -> int:
     try:
         with Heartbeat("figures"):
             out = make_figures(args.dirs, args.out, **kwargs)
+    except OSError as exc:
+        from hetnet_uav.experiment.checkpoint import STORAGE_ERRNOS
+
+        if exc.errno not in STORAGE_ERRNOS:
+            return _report(exc, "figures")
+        if _debug():
+            traceback.print_exc()
+        target = Path(args.out) if args.out else Path(args.dirs[0]) / "figures"
+        _err(f"uav-hier figures: cannot write the figures into {target.absolute()}: {exc.strerror or exc} "
+             f"({exc.filename or target}); give a writable directory with --out DIR")
+        return EXIT_USER_ERROR
     except Exception as exc:  # noqa: BLE001
         return _report(exc, "figures")
     if isinstance(out, dict):
         for name, path in out.items():
-            print(f"uav-hier figures: wrote {Path(path).resolve()}")
+            print(f"uav-hier figures: wrote {_sh(Path(path).resolve())}")
         if out:
-            print(f"uav-hier figures: {len(out)} files in {Path(next(iter(out.values()))).resolve().parent} "
+            print(f"uav-hier figures: {len(out)} files in {_sh(Path(next(iter(out.values()))).resolve().parent)} "
                   f"({time.perf_counter() - t0:.0f} s)")
     else:
         print(out)

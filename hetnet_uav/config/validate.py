@@ -13,6 +13,11 @@ from .fields import describe_range
 from .root import RootConfig
 
 
+#: Lowest accepted HAPS altitude [m]: a stratospheric platform far above the masts (~25 m) and the
+#: UAV corridor (<= the airspace height); the paper's HAPS is at 20 km.
+HAPS_MIN_ALTITUDE_M = 1000.0
+
+
 class ConfigError(UserError, ValueError):
     """A config value outside its allowed range. ``str(err)`` is one line."""
 
@@ -34,7 +39,19 @@ def _walk(schema: type, node: Any, prefix: str) -> Iterator[tuple[str, Any, dict
         if dataclasses.is_dataclass(ftype) and value is not None:
             yield from _walk(ftype, value, key + ".")
             continue
-        yield key, value, dict(f.metadata), ftype
+        yield _source_key(node, f.name, key), value, dict(f.metadata), ftype
+
+
+def _source_key(node: Any, name: str, key: str) -> str:
+    """The key a bad value was written to: ``radio.tbs.quota: ${radio.haps.quota}`` is named
+    ``radio.haps.quota`` (the one the user set), not the interpolating ``radio.tbs.quota``."""
+    import re
+
+    if not isinstance(node, DictConfig) or not OmegaConf.is_interpolation(node, name):
+        return key
+    raw = str(node._get_node(name)._value())  # the "${...}" text of the interpolation
+    m = re.fullmatch(r"\$\{([A-Za-z_][\w.]*)\}", raw)
+    return m.group(1) if m else key
 
 
 def _resolve(schema: type, name: str) -> Any:
@@ -133,6 +150,17 @@ def validate_config(cfg: DictConfig, check_hardware: bool = True) -> DictConfig:
     for key, value, meta, _ in _walk(RootConfig, cfg, ""):
         _check_value(key, value, meta)
     c, s, p = cfg.cognition, cfg.scenario, cfg.physics
+    if int(c.memory_k) < 1:  # K = 0 would leave the edge prompt without its in-context examples
+        raise ConfigError("cognition.memory_k", c.memory_k, ">= 1 and <= 100 (K few-shot examples per edge prompt)")
+    seeds = [int(v) for v in cfg.train.eval_seeds]
+    if len(set(seeds)) != len(seeds):
+        dup = sorted({v for v in seeds if seeds.count(v) > 1})
+        raise ConfigError("train.eval_seeds", seeds, f"distinct seeds (repeated: {dup}: the same flights twice)")
+    haps_min = max(HAPS_MIN_ALTITUDE_M, float(s.airspace_size_m[2]))
+    if float(cfg.radio.haps.altitude_m) < haps_min:
+        raise ConfigError("radio.haps.altitude_m", cfg.radio.haps.altitude_m,
+                          f">= {haps_min:g} m (a platform above the towers and the UAV corridor: at least "
+                          f"{HAPS_MIN_ALTITUDE_M:g} m and the airspace height; the paper's HAPS flies at 20000 m)")
     if c.t_llm_s <= c.t_edge_s:
         raise ConfigError("cognition.t_llm_s", c.t_llm_s, f"> cognition.t_edge_s = {c.t_edge_s} (T_LLM > t_edge)")
     if c.t_haps_s <= c.t_cloud_s:

@@ -58,8 +58,38 @@ class RunDirTaken(RunError):
     """The run directory already holds a run, and neither ``resume`` nor ``overwrite`` was given."""
 
 
+class ResumeRefused(RunError):
+    """``resume=true`` refused before anything was written (a changed config, a damaged checkpoint or
+    CSV): the run's ``job_status.json`` describes the run, not this refusal, and is left as it was."""
+
+
 class StorageError(RunError):
     """Writing the run directory failed (disk full, read-only file system, I/O error)."""
+
+
+def sh(path) -> str:
+    """``path`` quoted for a POSIX shell (unchanged when it needs no quoting): every path the tool
+    prints in a command can be pasted into the next command as it is."""
+    import shlex
+
+    return shlex.quote(str(path))
+
+
+def restart_command(run_dir: Path) -> str:
+    """``uav-hier train <the run's own overrides> overwrite=true hydra.run.dir=DIR``, shell-quoted: the
+    command that starts a run again in its directory (when nothing of it can be resumed)."""
+    overrides: list[str] = []
+    saved = Path(run_dir) / ".hydra" / "overrides.yaml"
+    if saved.is_file():
+        try:
+            from omegaconf import OmegaConf
+
+            overrides = [str(o) for o in OmegaConf.load(saved)
+                         if not str(o).startswith(("resume=", "run_dir=", "overwrite="))]
+        except Exception:  # noqa: BLE001 - a damaged overrides.yaml: the command without them
+            overrides = []
+    words = ["uav-hier", "train", *overrides, "overwrite=true", f"hydra.run.dir={Path(run_dir).absolute()}"]
+    return " ".join(sh(w) for w in words)
 
 
 STORAGE_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EDQUOT, errno.EIO, errno.EACCES, errno.EPERM}
@@ -188,8 +218,11 @@ class Checkpointer:
 
     def read_pointer(self) -> CheckpointState:
         if not self.meta_path.is_file():
-            raise RunError(f"resume=true but there is no checkpoint in {self.run_dir} (checkpoint.json missing); "
-                           "start without resume=true, or: uav-hier train resume=true run_dir=<the interrupted run>")
+            hint = self._intact_hint()
+            if hint:  # the pointer is lost but its checkpoints are not: say how to put one back
+                raise RunError(f"resume=true but {self.meta_path} is missing{hint}")
+            raise RunError(f"resume=true but {self.run_dir} holds no checkpoint (the run stopped before its first "
+                           f"one): start it again with: {restart_command(self.run_dir)}")
         try:
             data = json.loads(self.meta_path.read_text())
             if not isinstance(data, dict):
@@ -242,7 +275,7 @@ class Checkpointer:
         copy = self.checkpoint_dir(state) / "model.zip"
         if not _file_problem(copy, state.files["model.zip"]):
             return (f"{self.model_path} {problem}; the checkpoint's copy {copy} is intact: "
-                    f"cp {copy} {self.model_path}")
+                    f"cp {sh(copy)} {sh(self.model_path)}")
         return f"{self.model_path} {problem}{self._intact_hint()}"
 
     def restore_run_model(self, state: Optional[CheckpointState] = None) -> bool:
@@ -274,7 +307,8 @@ class Checkpointer:
         good = self.intact_checkpoints(exclude)
         if good:
             return (f"; intact checkpoints: {', '.join(str(g.relative_to(self.run_dir)) for g in good[:3])} "
-                    f"(to continue from {good[0].name}: cp {good[0] / STATE} {self.meta_path})")
+                    f"(to continue from {good[0].name}: cp {sh(good[0] / STATE)} {sh(self.meta_path)}, then "
+                    f"uav-hier train resume=true run_dir={sh(self.run_dir)})")
         legacy = sorted(self.history.glob("model_*.zip")) if self.history.is_dir() else []
         legacy = [p for p in legacy if not zip_problem(p)]
         if legacy:
@@ -299,7 +333,7 @@ class Checkpointer:
         except RunError:
             return f"no checkpoint in {self.run_dir} yet"
         return (f"the last checkpoint ({state.uav_steps} UAV steps) is intact: free space or fix the directory, "
-                f"then: uav-hier train resume=true run_dir={self.run_dir}")
+                f"then: uav-hier train resume=true run_dir={sh(self.run_dir)}")
 
     # ------------------------------------------------------------------ writing
     def save(self, model, state: CheckpointState, extras: Optional[Mapping[str, Callable[[Path], None]]] = None) -> None:

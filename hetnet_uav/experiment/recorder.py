@@ -100,6 +100,18 @@ class CsvTable:
         the checkpoint. Raises ``ValueError`` (one line) if the header differs from
         ``columns``, the file has fewer rows, or a kept row fails these checks.
         """
+        kept = CsvTable.verify_rows(path, keep_rows, columns, id_column, monotone_column, expect)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            f.writelines(kept)
+        os.replace(tmp, path)
+        return keep_rows
+
+    @staticmethod
+    def verify_rows(path: Path, keep_rows: int, columns: Sequence[str], id_column: str | None = None,
+                    monotone_column: str | None = None, expect: Mapping[str, Any] | None = None) -> list[str]:
+        """The checks of :meth:`truncate_rows` without cutting the file (a completed run's resume);
+        returns the header and the first ``keep_rows`` lines. Raises ``ValueError`` (one line)."""
         with open(path, "rb") as f:
             raw = f.read()
         lines = raw.decode("utf-8", errors="replace").splitlines(keepends=True)
@@ -116,11 +128,7 @@ class CsvTable:
             if len(raw) < n or (expect.get("sha256") and hashlib.sha256(raw[:n]).hexdigest() != expect["sha256"]):
                 raise ValueError(f"{path}: its first {keep_rows} rows differ from the ones the checkpoint recorded "
                                  "(the file was edited after the checkpoint); restore it, or start a new run")
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        with open(tmp, "w", newline="") as f:
-            f.writelines(kept)
-        os.replace(tmp, path)
-        return keep_rows
+        return kept
 
     def write(self, row: Mapping[str, Any]) -> None:
         """Append one row (missing columns from ``defaults``, unknown keys ignored) and flush."""

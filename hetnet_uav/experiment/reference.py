@@ -22,8 +22,12 @@ from hetnet_uav.learn.reference import make_reference_policy, reference_label
 from .recorder import EpisodeRecorder
 
 
-def evaluate_reference(cfg, run_dir: str | os.PathLike, build_env, run_meta) -> int:
+def evaluate_reference(cfg, run_dir: str | os.PathLike, build_env, run_meta, csv_name: str = "eval.csv",
+                       trajectory_name: str = "eval_trajectory.npz") -> int:
     """Roll the reference policy out on every evaluation seed -> ``eval.csv`` rows (returned count).
+
+    As after training, the rows go to ``<csv_name>.partial``, renamed to ``csv_name`` when every
+    seed is done (an interrupted evaluation leaves no ``eval.csv`` behind).
 
     :param build_env: ``runner.build_env`` (passed in to avoid an import cycle).
     :param run_meta: ``runner.run_meta``.
@@ -32,7 +36,8 @@ def evaluate_reference(cfg, run_dir: str | os.PathLike, build_env, run_meta) -> 
     tc = cfg.train
     meta = run_meta(cfg, path, "eval")
     meta["method"] = reference_label(cfg.method)
-    rec = EpisodeRecorder(path / "eval.csv", meta)
+    partial = path / f"{csv_name}.partial"
+    rec = EpisodeRecorder(partial, meta)
     try:
         for k, seed in enumerate(list(tc.eval_seeds)):
             env = build_env(cfg, path)
@@ -43,10 +48,11 @@ def evaluate_reference(cfg, run_dir: str | os.PathLike, build_env, run_meta) -> 
             rec.meta["seed"] = int(seed)
             rec.add(rows)
             if traj is not None:
-                traj.save(path / "eval_trajectory.npz")
+                traj.save(path / trajectory_name)
             env.close()
     finally:
         rec.close()
+    os.replace(partial, path / csv_name)
     return rec.rows
 
 

@@ -7,6 +7,7 @@ Outputs and their columns: ``docs/outputs.md``.
 
 from __future__ import annotations
 
+import csv
 import os
 import shutil
 import tempfile
@@ -20,10 +21,10 @@ from hetnet_uav.learn.evaluate import TrajectoryRecorder, greedy_act, rollout
 from hetnet_uav.learn.factory import load_learner, make_learner, set_torch_threads
 
 from .callbacks import CheckpointCallback, EpisodeCsvCallback, ProgressCallback, RunClock, StepsCsvCallback
-from .checkpoint import (STORAGE_ERRNOS, Checkpointer, CheckpointState, RunDirTaken, RunError, RunLock,
-                         StorageError, sha256_file, write_atomic)
+from .checkpoint import (STORAGE_ERRNOS, Checkpointer, CheckpointState, ResumeRefused, RunDirTaken, RunError,
+                         RunLock, StorageError, sh, sha256_file, write_atomic)
 from .progress import CountingEnv, ProgressReporter, RunningStats
-from .recorder import CsvTable, EpisodeRecorder, steps_columns
+from .recorder import EPISODE_COLUMNS, CsvTable, EpisodeRecorder, steps_columns
 
 RUN_CONFIG = "run_config.yaml"
 
@@ -78,7 +79,7 @@ def _resume_seed(cfg, resumes: int) -> int:
 # ----------------------------------------------------------------------------- run directory
 #: Files and folders of a run that a fresh training run would overwrite (``overwrite=true`` removes them).
 RUN_OUTPUTS = ("checkpoint.json", "model.zip", "checkpoints", "episodes.csv", "steps.csv", "eval.csv",
-               "eval_trajectory.npz", "llm_transcript.jsonl", RUN_CONFIG, "tb", "job_status.json")
+               "eval.csv.partial", "eval_trajectory.npz", "llm_transcript.jsonl", RUN_CONFIG, "tb", "job_status.json")
 
 #: Keys a resume may change (all others must equal the run's saved config): a larger budget
 #: and the output, logging, evaluation and LLM-connection knobs (``docs/outputs.md``).
@@ -141,7 +142,7 @@ def check_resume_config(cfg, path: Path) -> None:
     changes = resume_config_changes(saved, cfg)
     if changes:
         shown = ", ".join(changes[:6]) + (f" and {len(changes) - 6} more" if len(changes) > 6 else "")
-        raise RunError(f"resume=true cannot change the run's config: {shown}; a resume may only raise "
+        raise ResumeRefused(f"resume=true cannot change the run's config: {shown}; a resume may only raise "
                        "train.total_uav_steps or change output/logging/evaluation knobs — start a new run for "
                        "another setting")
 
@@ -154,11 +155,14 @@ def prepare_run_dir(path: Path, overwrite: bool) -> None:
     if not overwrite:
         what = "a finished run" if (path / "eval.csv").is_file() else "a run"
         raise RunDirTaken(f"{path} already holds {what}; continue it with: uav-hier train resume=true "
-                          f"run_dir={path}, or replace it with overwrite=true")
+                          f"run_dir={sh(path)}, or replace it with overwrite=true")
     from hetnet_uav.cognition.transcript import segment_files
 
     for _, p in segment_files(path / "llm_transcript.jsonl"):  # the transcript's rotated segments
         p.unlink()
+    for p in path.glob("eval_*"):  # evaluations in other settings (uav-hier eval with overrides) of the old model
+        if p.is_file() and p.name != "eval_trajectory.npz":
+            p.unlink()
     for name in RUN_OUTPUTS:
         p = path / name
         if p.is_dir():
@@ -245,7 +249,12 @@ def _train(cfg, path: Path, t0: float) -> dict:
     checkpointer = Checkpointer(path, keep_history=True, save_replay_buffer=bool(tc.get("save_replay_buffer", False)))
     resume = bool(cfg.get("resume", False))
     if resume:
-        state = checkpointer.load_state()
+        try:
+            state = checkpointer.load_state()
+        except ResumeRefused:
+            raise
+        except RunError as exc:  # nothing is written yet: the run's own job_status.json stays
+            raise ResumeRefused(str(exc)) from exc
         check_resume_config(cfg, path)
         write_atomic(path / RUN_CONFIG, OmegaConf.to_yaml(cfg, resolve=True))  # a larger budget is recorded
     else:
@@ -256,12 +265,15 @@ def _train(cfg, path: Path, t0: float) -> dict:
     if resume and state.complete and state.uav_steps >= int(tc.total_uav_steps):  # a larger budget extends the run
         problem = checkpointer.verify_run_model(state)
         if problem:
-            raise RunError(problem)
+            raise ResumeRefused(problem)
+        check_completed_csvs(path, state)
         llm = dict(state.llm)
-        if not (path / "eval.csv").is_file():
-            _evaluate_saved(cfg, path, use_saved_config=False, llm_stats=llm)
-        return {"uav_steps": state.uav_steps, "episodes": state.episodes_rows, "wall_time_s": 0.0,
-                "run_dir": str(path), "already_complete": True, "llm": llm, **llm_health(llm, max_frac)}
+        n_eval = evaluation_rows(path / "eval.csv", list(tc.eval_seeds))
+        if n_eval is None:  # never evaluated, or the evaluation was interrupted: (re)do it
+            n_eval = _evaluate_saved(cfg, path, use_saved_config=False, llm_stats=llm)
+        return {"uav_steps": state.uav_steps, "episodes": state.episodes_rows, "eval_episodes": n_eval,
+                "wall_time_s": 0.0, "run_dir": str(path), "already_complete": True, "llm": llm,
+                **llm_health(llm, max_frac)}
 
     transcript = path / "llm_transcript.jsonl"
     if resume:  # records of the rolled-back stretch (after the checkpoint) are dropped: one history
@@ -304,7 +316,7 @@ def _train(cfg, path: Path, t0: float) -> dict:
         vec.close()
         if isinstance(exc, OSError) and exc.errno in STORAGE_ERRNOS:
             raise
-        raise RunError(f"cannot resume the CSVs of {path}: {exc}") from exc
+        raise ResumeRefused(f"cannot resume the CSVs of {path}: {exc}") from exc
     stats = RunningStats()
     stats.episodes = ep_rec.rows
     total = int(tc.total_uav_steps)
@@ -378,17 +390,65 @@ def _train(cfg, path: Path, t0: float) -> dict:
             "wall_time_s": time.perf_counter() - t0, "run_dir": str(path), "llm": llm, **llm_health(llm, max_frac)}
 
 
+def check_completed_csvs(path: Path, state: CheckpointState) -> None:
+    """A completed run's resume checks its CSVs as an unfinished run's does (field counts, ``episode``
+    ids, ``global_step`` order, the recorded digests), without cutting them; :class:`ResumeRefused`."""
+    for name, rows, id_col in (("episodes.csv", state.episodes_rows, "episode"), ("steps.csv", state.steps_rows, None)):
+        p = path / name
+        if not p.is_file():
+            if rows:
+                raise ResumeRefused(f"cannot resume the CSVs of {path}: {p} is missing but the checkpoint counts "
+                                    f"{rows} rows in it")
+            continue
+        if name == "episodes.csv":
+            columns = EPISODE_COLUMNS
+        else:  # steps.csv's node columns: whatever header the file has, checked row by row
+            with open(p, newline="") as f:
+                columns = tuple(next(csv.reader(f), []))
+        try:
+            CsvTable.verify_rows(p, rows, columns, id_column=id_col, monotone_column="global_step",
+                                 expect=state.outputs.get(name))
+        except (OSError, ValueError) as exc:
+            raise ResumeRefused(f"cannot resume the CSVs of {path}: {exc}") from exc
+
+
+def evaluation_rows(path: Path, seeds) -> int | None:
+    """Rows of a *completed* evaluation file, or None when there is none to keep: the file is missing,
+    or holds no row of some evaluation seed (an evaluation interrupted by an older version, which
+    wrote eval.csv as it went; today's writes ``<name>.partial`` and renames it when done)."""
+    if not path.is_file():
+        return None
+    try:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            found = [row.get("seed") for row in reader]
+    except (OSError, csv.Error, UnicodeDecodeError):
+        return None
+    have = {str(v) for v in found}
+    if not found or any(str(int(s)) not in have for s in seeds):
+        return None
+    return len(found)
+
+
 # ----------------------------------------------------------------------------- evaluation
-def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | None = None) -> int:
+def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | None = None,
+                   csv_name: str = "eval.csv", trajectory_name: str = "eval_trajectory.npz",
+                   transcript: bool = True) -> int:
     """Greedy rollouts on ``train.eval_seeds`` for ``train.eval_duration_s`` each -> eval.csv (+ trajectory).
 
-    ``llm_stats``: per-tier LLM counters, to which the evaluation's calls are added (in place).
+    The rows go to ``<csv_name>.partial`` as they are produced; it is renamed to ``csv_name`` once
+    every seed is done, so ``eval.csv`` exists only for a completed evaluation (a resume redoes
+    an interrupted one). ``llm_stats``: per-tier LLM counters, to which the evaluation's calls are
+    added (in place). ``transcript=False`` keeps the LLM calls' records in memory (an evaluation in
+    another setting does not append to the run's ``llm_transcript.jsonl``).
 
     :return: number of eval.csv rows.
     """
     path = Path(run_dir)
     tc = cfg.train
-    rec = EpisodeRecorder(path / "eval.csv", run_meta(cfg, path, "eval"))
+    final = path / csv_name
+    partial = path / f"{csv_name}.partial"
+    rec = EpisodeRecorder(partial, run_meta(cfg, path, "eval"))
     seeds = list(tc.eval_seeds)
     # Progress in control steps of the evaluation windows (experiment/progress.py); the tail
     # that lets the window's last flights end shows as the window's last step.
@@ -405,7 +465,7 @@ def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | Non
     try:
         with reporter:
             for k, seed in enumerate(seeds):
-                env = build_env(cfg, path)
+                env = build_env(cfg, path if transcript else None)
                 try:
                     traj = TrajectoryRecorder(env) if k == 0 and bool(tc.get("eval_trajectory", True)) else None
                     n_steps = max(1, int(round(float(tc.eval_duration_s) / float(env.dt_s))))
@@ -417,7 +477,7 @@ def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | Non
                     rec.meta["seed"] = int(seed)
                     rec.add(rows)
                     if traj is not None:
-                        traj.save(path / "eval_trajectory.npz")
+                        traj.save(path / trajectory_name)
                 finally:
                     if llm_stats is not None and hasattr(env, "tier_stats"):
                         llm_stats.update(_merge_llm(llm_stats, env.tier_stats()))
@@ -425,10 +485,102 @@ def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | Non
             reporter.update(len(seeds) * per_seed, force=True)
     finally:
         rec.close()
-    written = [path / "eval.csv"] + ([path / "eval_trajectory.npz"] if bool(tc.get("eval_trajectory", True))
-                                     and (path / "eval_trajectory.npz").is_file() else [])
+    os.replace(partial, final)  # the commit point of an evaluation
+    traj_path = path / trajectory_name
+    written = [final] + ([traj_path] if bool(tc.get("eval_trajectory", True)) and traj_path.is_file() else [])
     reporter.message(f"[eval {cfg.method.name}] wrote {rec.rows} rows: " + ", ".join(str(p.resolve()) for p in written))
     return rec.rows
+
+
+#: Keys ``uav-hier eval`` takes from the command line into the run's own config, into eval.csv.
+EVAL_KNOBS = ("train.eval_seeds", "train.eval_duration_s", "train.eval_trajectory", "train.torch_threads",
+              "train.device", "train.progress", "train.log_every_s")
+
+#: Learner keys that act when the policy acts (factory.configure_acting), so an evaluation can change them.
+EVAL_ACTING_LEARNER = ("learner.shield.", "learner.tele_")
+
+#: Keys an evaluation in another setting cannot change, and why (the others are applied, then checked
+#: against the saved model's observation and action spaces).
+EVAL_FIXED = (
+    ("method.", "the method is the run's own (its tiers were trained with it); train a run of that method"),
+    ("learner.", ("the learner's architecture and training keys are the saved model's; only learner.shield.* "
+                  "and learner.tele_* act at evaluation")),
+    ("train.", ("a training key does not act in an evaluation (train.eval_seeds, eval_duration_s, "
+                "eval_trajectory, torch_threads, device, progress, log_every_s do)")),
+    ("seed", "an evaluation flies train.eval_seeds"),
+    ("resume", "not an evaluation setting"),
+    ("overwrite", "not an evaluation setting"),
+)
+
+
+def eval_setting_changes(saved_overrides: list[str], knob_overrides: list[str],
+                         setting_overrides: list[str]) -> dict:
+    """``{key: value}`` that ``setting_overrides`` (``uav-hier eval``'s overrides beyond the
+    evaluation knobs) change, found by composing the run's overrides with and without them (so a
+    default changed in ``conf/`` since training is not mistaken for an override). Raises a one-line
+    :class:`RunError` naming a key an evaluation cannot change (:data:`EVAL_FIXED`)."""
+    from hetnet_uav.config import compose
+
+    base = compose(saved_overrides + knob_overrides, validate=False)
+    new = compose(saved_overrides + knob_overrides + setting_overrides, validate=False)
+    old_flat = dict(_flat(OmegaConf.to_container(base, resolve=True)))
+    new_flat = dict(_flat(OmegaConf.to_container(new, resolve=True)))
+    changes = {}
+    for key in sorted(set(old_flat) | set(new_flat)):
+        if key in EVAL_KNOBS or key == "run_dir" or old_flat.get(key) == new_flat.get(key):
+            continue
+        if key.startswith(EVAL_ACTING_LEARNER):
+            changes[key] = new_flat.get(key)
+            continue
+        for prefix, why in EVAL_FIXED:
+            if key == prefix or (prefix.endswith(".") and key.startswith(prefix)):
+                raise RunError(f"eval cannot apply {key} ({old_flat.get(key)!r} -> {new_flat.get(key)!r}): {why}")
+        changes[key] = new_flat.get(key)
+    return changes
+
+
+def eval_slug(setting_overrides: list[str]) -> str:
+    """The file stem of an evaluation in another setting: ``eval_<overrides>`` with ``=`` as ``-``
+    (``eval_learner.shield.enabled-false``); long ones end in a digest of the whole text."""
+    import hashlib
+    import re
+
+    text = "_".join(o.lstrip("+~") for o in setting_overrides)
+    slug = re.sub(r"[^A-Za-z0-9._-]+", "-", text.replace("=", "-")).strip("-") or "setting"
+    if len(slug) > 80:
+        slug = slug[:70] + "-" + hashlib.sha256(text.encode()).hexdigest()[:8]
+    return f"eval_{slug}"
+
+
+def _apply(cfg, changes: dict):
+    out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    for key, value in changes.items():
+        OmegaConf.update(out, key, value, force_add=True)
+    return out
+
+
+def _spaces(cfg) -> tuple:
+    from hetnet_uav.env.core import SwarmEnv
+
+    env = SwarmEnv(cfg)
+    try:
+        return tuple(env.observation_space.shape), int(env.action_space.n)
+    finally:
+        env.close()
+
+
+def check_eval_spaces(trained_cfg, changes: dict, model) -> None:
+    """Refuse (one line, naming the key) a setting whose env has another observation or action size
+    than the saved model's: such an override cannot be applied, and is never ignored."""
+    want = (tuple(model.observation_space.shape), int(model.action_space.n))
+    if _spaces(_apply(trained_cfg, changes)) == want:
+        return
+    culprits = [k for k in changes if _spaces(_apply(trained_cfg, {k: changes[k]})) != want] or list(changes)
+    got = _spaces(_apply(trained_cfg, {culprits[0]: changes[culprits[0]]}))
+    shown = ", ".join(f"{k}={changes[k]!r}" for k in culprits)
+    raise RunError(f"eval cannot apply {shown}: it changes the network's input/output (observation {got[0]}, "
+                   f"{got[1]} actions; the saved model has observation {want[0]}, {want[1]} actions); "
+                   "train a run in that setting")
 
 
 def _saved_config(cfg, path: Path):
@@ -443,16 +595,23 @@ def _saved_config(cfg, path: Path):
     return saved
 
 
-def evaluate_run(cfg, run_dir: str | os.PathLike, use_saved_config: bool = True) -> int:
+def evaluate_run(cfg, run_dir: str | os.PathLike, use_saved_config: bool = True, setting: dict | None = None,
+                 setting_overrides: list[str] | None = None) -> int:
     """Evaluate the saved ``model.zip`` of ``run_dir``: rewrite eval.csv and eval_trajectory.npz.
 
     The scenario / method / learner come from the run's saved config; the evaluation
     seeds and duration from ``cfg`` (so ``uav-hier eval run_dir=... train.eval_seeds=[..]`` works).
-    ``model.zip`` is checked against the checkpoint first (a damaged one is named, with the
-    intact copy under ``checkpoints/``); the run directory is locked while evaluating.
+    ``setting`` (``{key: value}``, :func:`eval_setting_changes` of the command line's
+    ``setting_overrides``) evaluates in another setting: the values are applied to the run's
+    config, the env's observation and action sizes must match the model's (else a one-line
+    :class:`RunError` names the key), and the rows go to ``eval_<slug>.csv`` beside
+    ``eval_<slug>.yaml`` (the overrides, the changed keys, shield counts); the run's eval.csv is
+    left as it is. ``model.zip`` is checked against the checkpoint first (a damaged one is named,
+    with the intact copy under ``checkpoints/``); the run directory is locked while evaluating.
 
-    :return: number of eval.csv rows.
-    :raises RunError: ``run_dir`` missing, busy, or without an intact ``model.zip``.
+    :return: number of rows written.
+    :raises RunError: ``run_dir`` missing, busy, or without an intact ``model.zip``; an override
+        that cannot be applied.
     """
     if run_dir is None:
         raise RunError("eval needs run_dir=<a training run directory>")
@@ -460,25 +619,57 @@ def evaluate_run(cfg, run_dir: str | os.PathLike, use_saved_config: bool = True)
     if not path.is_dir():
         raise RunError(f"run_dir={path} does not exist")
     saved = _saved_config(cfg, path) if use_saved_config else cfg
+    setting = dict(setting or {})
+    names = {}
+    if setting:
+        stem = eval_slug(list(setting_overrides or [f"{k}={v}" for k, v in setting.items()]))
+        names = {"csv_name": f"{stem}.csv", "trajectory_name": f"{stem}_trajectory.npz"}
     if bool(saved.method.get("reference", False)):  # a reference run: roll its policy out again
         from .reference import evaluate_reference
 
         check_run_dir(path)
         with RunLock(path):
-            return evaluate_reference(saved, path, build_env, run_meta)
+            run_cfg = _apply(saved, setting) if setting else saved
+            n = evaluate_reference(run_cfg, path, build_env, run_meta, **names)
+            if setting:
+                _write_eval_sidecar(path, names["csv_name"], saved, run_cfg, setting, setting_overrides, None)
+            return n
     if not (path / "model.zip").is_file():
         raise RunError(f"run_dir={path} has no model.zip (no checkpoint to evaluate)")
     check_run_dir(path)
     with RunLock(path):
         try:
-            return _evaluate_saved(cfg, path, use_saved_config)
+            return _evaluate_saved(cfg, path, use_saved_config, setting=setting,
+                                   setting_overrides=setting_overrides, names=names)
         except OSError as exc:
             if exc.errno in STORAGE_ERRNOS:
                 raise StorageError(f"writing {exc.filename or path} failed: {exc.strerror or exc}") from exc
             raise
 
 
-def _evaluate_saved(cfg, path: Path, use_saved_config: bool = True, llm_stats: dict | None = None) -> int:
+def _write_eval_sidecar(path: Path, csv_name: str, trained_cfg, run_cfg, setting: dict,
+                        setting_overrides: list[str] | None, model) -> Path:
+    """``eval_<slug>.yaml``: what this evaluation changed against the trained run, and the shield's counts."""
+    trained = dict(_flat(OmegaConf.to_container(trained_cfg, resolve=True)))
+    shield = getattr(model, "shield", None)
+    info = {
+        "eval_csv": csv_name,
+        "overrides": list(setting_overrides or []),
+        "changed": {k: {"trained": trained.get(k), "eval": v} for k, v in setting.items()},
+        "eval_seeds": [int(v) for v in run_cfg.train.eval_seeds],
+        "eval_duration_s": float(run_cfg.train.eval_duration_s),
+        "shield": None if shield is None else {"decisions": int(shield.n_decisions),
+                                               "replaced": int(shield.n_replaced)},
+        "llm_transcript": "not written (an evaluation in another setting keeps the run's transcript as it is)",
+    }
+    out = path / (Path(csv_name).stem + ".yaml")
+    write_atomic(out, OmegaConf.to_yaml(OmegaConf.create(info)))
+    return out
+
+
+def _evaluate_saved(cfg, path: Path, use_saved_config: bool = True, llm_stats: dict | None = None,
+                    setting: dict | None = None, setting_overrides: list[str] | None = None,
+                    names: dict | None = None) -> int:
     checkpointer = Checkpointer(path)
     if checkpointer.exists():
         try:
@@ -489,6 +680,7 @@ def _evaluate_saved(cfg, path: Path, use_saved_config: bool = True, llm_stats: d
     if problem:
         raise RunError(problem)
     run_cfg = _saved_config(cfg, path) if use_saved_config else cfg
+    trained_cfg = run_cfg
     set_torch_threads(run_cfg)
     try:
         model = load_learner(run_cfg, path / "model.zip")
@@ -496,4 +688,15 @@ def _evaluate_saved(cfg, path: Path, use_saved_config: bool = True, llm_stats: d
         if isinstance(exc, OSError) and exc.errno in STORAGE_ERRNOS:
             raise
         raise RunError(f"cannot load {path / 'model.zip'}: {type(exc).__name__}: {str(exc).splitlines()[0]}") from exc
-    return evaluate_model(run_cfg, model, path, llm_stats=llm_stats)
+    if not setting:
+        return evaluate_model(run_cfg, model, path, llm_stats=llm_stats)
+    from hetnet_uav.learn.factory import configure_acting, eval_alpha
+
+    check_eval_spaces(trained_cfg, setting, model)
+    run_cfg = _apply(trained_cfg, setting)
+    configure_acting(model, run_cfg)  # the shield, hysteresis and time-to-trigger of the evaluation's setting
+    if hasattr(model, "set_eval_weights"):
+        model.set_eval_weights(eval_alpha(run_cfg))
+    n = evaluate_model(run_cfg, model, path, llm_stats=llm_stats, transcript=False, **(names or {}))
+    _write_eval_sidecar(path, names["csv_name"], trained_cfg, run_cfg, setting, setting_overrides, model)
+    return n
