@@ -137,7 +137,7 @@ def _task_eval(cfg, setting: dict | None = None, setting_overrides: List[str] | 
     from hetnet_uav.experiment.runner import eval_slug, evaluate_run
 
     n = evaluate_run(cfg, run_dir=cfg.run_dir, setting=setting, setting_overrides=setting_overrides)
-    return {"eval_episodes": n, "eval_csv": f"{eval_slug(setting_overrides)}.csv" if setting else "eval.csv"}
+    return {"eval_episodes": n, "eval_csv": f"{eval_slug(setting_overrides)}.csv" if setting_overrides else "eval.csv"}
 
 
 def _eval_setting(argv: List[str]) -> tuple[dict, List[str]] | str:
@@ -158,7 +158,8 @@ def _eval_setting(argv: List[str]) -> tuple[dict, List[str]] | str:
     given_knobs = {key(a) for a in knobs}
     base = [o for o in saved if key(o) not in given_knobs]
     try:
-        changes = eval_setting_changes(base, _hydra_quoted(knobs), _hydra_quoted(settings))
+        run_dir = [unquote(a.split("=", 1)[1]) for a in argv if key(a) == "run_dir"][-1]
+        changes = eval_setting_changes(Path(run_dir).expanduser(), base, _hydra_quoted(knobs), _hydra_quoted(settings))
     except UserError as exc:
         return str(exc)
     except Exception as exc:  # noqa: BLE001 - Hydra's composition errors: one line

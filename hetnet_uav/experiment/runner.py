@@ -513,28 +513,35 @@ EVAL_FIXED = (
 )
 
 
-def eval_setting_changes(saved_overrides: list[str], knob_overrides: list[str],
+def eval_setting_changes(run_dir: str | os.PathLike, saved_overrides: list[str], knob_overrides: list[str],
                          setting_overrides: list[str]) -> dict:
     """``{key: value}`` that ``setting_overrides`` (``uav-hier eval``'s overrides beyond the
-    evaluation knobs) change, found by composing the run's overrides with and without them (so a
-    default changed in ``conf/`` since training is not mistaken for an override). Raises a one-line
-    :class:`RunError` naming a key an evaluation cannot change (:data:`EVAL_FIXED`)."""
+    evaluation knobs) change in the run's own config: every key under an override's key (a leaf,
+    or a group such as ``llm``) whose value differs from the trained run's, and every key the
+    overrides change through interpolations (composing the run's overrides with and without them).
+    Raises a one-line :class:`RunError` naming a key an evaluation cannot change (:data:`EVAL_FIXED`)."""
     from hetnet_uav.config import compose
 
+    trained = saved_run_config(Path(run_dir))
     base = compose(saved_overrides + knob_overrides, validate=False)
     new = compose(saved_overrides + knob_overrides + setting_overrides, validate=False)
     old_flat = dict(_flat(OmegaConf.to_container(base, resolve=True)))
     new_flat = dict(_flat(OmegaConf.to_container(new, resolve=True)))
+    run_flat = dict(_flat(OmegaConf.to_container(trained, resolve=True))) if trained is not None else old_flat
+    named = [o.split("=", 1)[0].lstrip("+~").replace("/", ".") for o in setting_overrides]
+    keys = {k for k in set(old_flat) | set(new_flat) if old_flat.get(k) != new_flat.get(k)}
+    keys |= {k for k in new_flat if any(k == n or k.startswith(n + ".") for n in named)
+             and new_flat.get(k) != run_flat.get(k)}
     changes = {}
-    for key in sorted(set(old_flat) | set(new_flat)):
-        if key in EVAL_KNOBS or key == "run_dir" or old_flat.get(key) == new_flat.get(key):
+    for key in sorted(keys):
+        if key in EVAL_KNOBS or key == "run_dir" or new_flat.get(key) == run_flat.get(key):
             continue
         if key.startswith(EVAL_ACTING_LEARNER):
             changes[key] = new_flat.get(key)
             continue
         for prefix, why in EVAL_FIXED:
             if key == prefix or (prefix.endswith(".") and key.startswith(prefix)):
-                raise RunError(f"eval cannot apply {key} ({old_flat.get(key)!r} -> {new_flat.get(key)!r}): {why}")
+                raise RunError(f"eval cannot apply {key} ({run_flat.get(key)!r} -> {new_flat.get(key)!r}): {why}")
         changes[key] = new_flat.get(key)
     return changes
 
@@ -621,17 +628,18 @@ def evaluate_run(cfg, run_dir: str | os.PathLike, use_saved_config: bool = True,
     saved = _saved_config(cfg, path) if use_saved_config else cfg
     setting = dict(setting or {})
     names = {}
-    if setting:
-        stem = eval_slug(list(setting_overrides or [f"{k}={v}" for k, v in setting.items()]))
+    if setting or setting_overrides:
+        setting_overrides = list(setting_overrides or [f"{k}={v}" for k, v in setting.items()])
+        stem = eval_slug(setting_overrides)
         names = {"csv_name": f"{stem}.csv", "trajectory_name": f"{stem}_trajectory.npz"}
     if bool(saved.method.get("reference", False)):  # a reference run: roll its policy out again
         from .reference import evaluate_reference
 
         check_run_dir(path)
         with RunLock(path):
-            run_cfg = _apply(saved, setting) if setting else saved
+            run_cfg = _apply(saved, setting) if names else saved
             n = evaluate_reference(run_cfg, path, build_env, run_meta, **names)
-            if setting:
+            if names:
                 _write_eval_sidecar(path, names["csv_name"], saved, run_cfg, setting, setting_overrides, None)
             return n
     if not (path / "model.zip").is_file():
@@ -688,11 +696,12 @@ def _evaluate_saved(cfg, path: Path, use_saved_config: bool = True, llm_stats: d
         if isinstance(exc, OSError) and exc.errno in STORAGE_ERRNOS:
             raise
         raise RunError(f"cannot load {path / 'model.zip'}: {type(exc).__name__}: {str(exc).splitlines()[0]}") from exc
-    if not setting:
+    if not names:
         return evaluate_model(run_cfg, model, path, llm_stats=llm_stats)
     from hetnet_uav.learn.factory import configure_acting, eval_alpha
 
-    check_eval_spaces(trained_cfg, setting, model)
+    if setting:
+        check_eval_spaces(trained_cfg, setting, model)
     run_cfg = _apply(trained_cfg, setting)
     configure_acting(model, run_cfg)  # the shield, hysteresis and time-to-trigger of the evaluation's setting
     if hasattr(model, "set_eval_weights"):
