@@ -180,6 +180,42 @@ def test_a_garbage_row_inside_the_checkpointed_rows_is_refused(tmp_path, monkeyp
     _assert_one_history(run_dir)
 
 
+def test_resuming_a_completed_run_checks_its_csvs(tmp_path):
+    """Issue 34 item 3: the garbage row an unfinished run's resume refuses is refused on a completed
+    run too, and the files are left as they were (not cut)."""
+    run_dir = tmp_path / "run"
+    run_experiment(compose(TINY), run_dir)
+    path = run_dir / "episodes.csv"
+    good = path.read_bytes()
+    lines = good.decode().splitlines(keepends=True)
+    lines.insert(5, "garbage,line\r\n")
+    path.write_bytes("".join(lines).encode())
+    with pytest.raises(ckpt_mod.ResumeRefused) as err:
+        run_experiment(compose(TINY + ["resume=true"]), run_dir)
+    assert "episodes.csv line 6" in str(err.value) and "\n" not in str(err.value)
+    assert path.read_bytes() == "".join(lines).encode()
+    steps = run_dir / "steps.csv"
+    s_good = steps.read_bytes()
+    path.write_bytes(good)
+    steps.write_bytes(s_good.replace(b"\n", b"\n1,2,3\n", 1))  # a short row in steps.csv
+    with pytest.raises(RunError, match=r"steps.csv line 2 is not a row of this file"):
+        run_experiment(compose(TINY + ["resume=true"]), run_dir)
+    steps.write_bytes(s_good)
+    summary = run_experiment(compose(TINY + ["resume=true"]), run_dir)
+    assert summary["already_complete"] and summary["eval_episodes"] == len(pd.read_csv(run_dir / "eval.csv"))
+
+
+def test_an_eval_csv_without_rows_of_every_seed_is_redone(tmp_path):
+    """An evaluation interrupted by an older version left eval.csv header-only: resume redoes it."""
+    run_dir = tmp_path / "run"
+    run_experiment(compose(TINY), run_dir)
+    ev = run_dir / "eval.csv"
+    rows = ev.read_text().splitlines(keepends=True)
+    ev.write_text(rows[0])
+    summary = run_experiment(compose(TINY + ["resume=true"]), run_dir)
+    assert summary["eval_episodes"] == len(rows) - 1 and ev.read_text() == "".join(rows)
+
+
 def test_an_edited_value_is_caught_by_the_recorded_digest(tmp_path):
     from hetnet_uav.experiment.recorder import CsvTable, EPISODE_COLUMNS
 

@@ -46,7 +46,29 @@ HOLES = [
     ("scenario.t_max_s=inf", "scenario.t_max_s", "finite"),
     ("env.reward.alpha=[0,0,0]", "env.reward.alpha", "positive sum"),
     ("scenario.d_safe_m=1e9", "scenario.d_safe_m", "lateral airspace"),
+    # issue 34, items 9 and 12
+    ("cognition.memory_k=0", "cognition.memory_k", ">= 1 and <= 100"),
+    ("train.eval_seeds=[1000,1001,1000]", "train.eval_seeds", "distinct seeds (repeated: [1000]"),
+    ("radio.haps.altitude_m=10", "radio.haps.altitude_m", ">= 1000 m"),
+    ("radio.haps.altitude_m=999", "radio.haps.altitude_m", ">= 1000 m"),
+    ("radio.haps.bandwidth_hz=0", "radio.haps.bandwidth_hz", "> 0.0"),
+    ("radio.haps.quota=-1", "radio.haps.quota", ">= 1"),
+    ("radio.tbs.quota=0", "radio.tbs.quota", ">= 1"),
 ]
+
+
+def test_the_paper_haps_altitude_and_the_minimum_are_accepted():
+    assert compose(["radio.haps.altitude_m=1000"]).radio.haps.altitude_m == 1000.0
+    assert compose([]).radio.haps.altitude_m == 20000.0
+    with pytest.raises(ConfigError, match=r"radio.haps.altitude_m=1500.0 .*>= 2000 m"):  # above a 2 km airspace
+        compose(["scenario.airspace_size_m=[1000,1000,2000]", "radio.haps.altitude_m=1500"])
+
+
+def test_a_sweep_with_memory_k_0_stops_before_any_job(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["train", "-m", "method=hier_llm", "cognition.memory_k=5,0", *SMOKE]) == EXIT_USER_ERROR
+    _one_line_error(capsys.readouterr().err, "cognition.memory_k=0", ">= 1")
+    assert not (tmp_path / "multirun").exists()
 
 
 @pytest.mark.parametrize("override, key, allowed", HOLES)

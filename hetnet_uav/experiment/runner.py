@@ -533,7 +533,7 @@ def eval_setting_changes(run_dir: str | os.PathLike, saved_overrides: list[str],
     keys |= {k for k in new_flat if any(k == n or k.startswith(n + ".") for n in named)
              and new_flat.get(k) != run_flat.get(k)}
     changes = {}
-    for key in sorted(keys):
+    for key in sorted(keys, key=lambda k: (not k.startswith("method."), k)):  # a changed method explains the rest
         if key in EVAL_KNOBS or key == "run_dir" or new_flat.get(key) == run_flat.get(key):
             continue
         if key.startswith(EVAL_ACTING_LEARNER):
