@@ -11,8 +11,9 @@ from omegaconf import OmegaConf
 from hetnet_uav.cli.main import EXIT_USER_ERROR, main
 
 #: a small policy, trained with the shield off (whatever the default), B = 4 towers
-TRAIN = ["train=smoke", "scenario.num_uavs=5", "scenario.num_tbs=4", "scenario.t_max_s=4", "train.progress=none",
-         "train.tensorboard=false", "train.total_uav_steps=600", "train.checkpoint_every_uav_steps=300",
+TRAIN = ["train=smoke", "scenario.num_uavs=5", "scenario.num_tbs=4", "scenario.t_max_s=4",
+         "train.progress=none", "train.tensorboard=false", "train.total_uav_steps=600",
+         "train.checkpoint_every_uav_steps=300",
          "train.eval_seeds=[7]", "train.eval_duration_s=4", "learner.net_arch=[16]", "learner.batch_size=16",
          "learner.learning_starts=100", "learner.buffer_size=2000", "learner.shield.enabled=false"]
 

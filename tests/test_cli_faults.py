@@ -68,7 +68,7 @@ def test_an_interrupted_evaluation_is_redone_by_resume(tmp_path, sig):
     proc = _spawn(["train", *LONG_EVAL, f"hydra.run.dir={run}"], tmp_path)
     _wait_for(proc, _eval_started(run))
     proc.send_signal(sig)
-    out, err = proc.communicate(timeout=120)
+    _, err = proc.communicate(timeout=120)
     assert "Traceback" not in err, err
     if sig == signal.SIGTERM:
         assert proc.returncode == EXIT_TERMINATED, err
@@ -94,7 +94,7 @@ def test_sigterm_in_training_writes_a_checkpoint_and_a_status(tmp_path):
     first = json.loads((run / "checkpoint.json").read_text())["uav_steps"]
     time.sleep(0.3)  # some training past the periodic checkpoint
     proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=120)
+    _, err = proc.communicate(timeout=120)
     assert proc.returncode == EXIT_TERMINATED, err
     line = _one_line(err, "terminated (SIGTERM)", "resume=true")
     assert json.loads((run / "job_status.json").read_text()) == {"status": "interrupted", "signal": "SIGTERM"}
@@ -153,7 +153,8 @@ def test_a_sweep_with_degraded_jobs_says_so_and_exits_4(tmp_path, capsys, monkey
     from hetnet_uav.experiment import runner
 
     def degraded(cfg, run_dir):  # one LLM call of ten failed: completed_degraded within the fraction
-        llm = {"edge": {"calls": 10, "failures": 1, "skipped": 0, "degraded": 0, "recovered": 0, "state": "closed"}}
+        llm = {"edge": {"calls": 10, "failures": 1, "skipped": 0, "degraded": 0, "recovered": 0,
+                        "state": "closed"}}
         return {"uav_steps": 1, "episodes": 0, "eval_episodes": 0, "llm": llm, **runner.llm_health(llm, 0.5)}
 
     monkeypatch.setattr(runner, "run_experiment", degraded)
@@ -198,7 +199,7 @@ def test_a_run_directory_with_spaces_and_non_ascii_characters(tmp_path, capsys):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     cmd = cmd.replace("uav-hier", f"{shlex.quote(sys.executable)} -m hetnet_uav", 1)
     done = subprocess.run(["bash", "-c", cmd + " train.total_uav_steps=1200"], env=env, capture_output=True,
-                          text=True, cwd=tmp_path)
+                          text=True, cwd=tmp_path, check=False)
     assert done.returncode == 0, done.stderr
     assert json.loads((run / "checkpoint.json").read_text())["uav_steps"] >= 1200
 
@@ -262,4 +263,5 @@ def test_figures_on_a_read_only_run_directory_is_one_line_exit_2(tmp_path, capsy
 
     monkeypatch.setattr(figures, "make_figures", read_only)
     assert main(["figures", str(run)]) == EXIT_USER_ERROR
-    _one_line(capsys.readouterr().err, "uav-hier figures: cannot write the figures into", "Read-only", "--out")
+    _one_line(capsys.readouterr().err, "uav-hier figures: cannot write the figures into", "Read-only",
+              "--out")

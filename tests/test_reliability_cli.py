@@ -60,7 +60,8 @@ HOLES = [
 def test_the_paper_haps_altitude_and_the_minimum_are_accepted():
     assert compose(["radio.haps.altitude_m=1000"]).radio.haps.altitude_m == 1000.0
     assert compose([]).radio.haps.altitude_m == 20000.0
-    with pytest.raises(ConfigError, match=r"radio.haps.altitude_m=1500.0 .*>= 2000 m"):  # above a 2 km airspace
+    # above the airspace: a 2 km high one needs a HAPS above 2 km
+    with pytest.raises(ConfigError, match=r"radio.haps.altitude_m=1500.0 .*>= 2000 m"):
         compose(["scenario.airspace_size_m=[1000,1000,2000]", "radio.haps.altitude_m=1500"])
 
 

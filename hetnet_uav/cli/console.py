@@ -50,7 +50,8 @@ def llm_counts(run_dir: Path) -> dict[str, tuple[int, int]]:
 
 
 def eval_metrics(run_dir: Path, name: str = "eval.csv") -> tuple[int, dict[str, float]]:
-    """(rows, column means) of ``eval.csv`` (or another evaluation file); (0, {}) when it is missing or empty."""
+    """(rows, column means) of ``eval.csv`` (or another evaluation file ``name``); (0, {}) when it is
+    missing or empty."""
     path = run_dir / name
     if not path.is_file() or path.stat().st_size == 0:
         return 0, {}
@@ -86,7 +87,8 @@ def job_summary(command: str, run_dir: Path, wall_s: float, llm: bool, hints: bo
         lines.append(f"  wrote {sh(run_dir / name)}")
     lines.append(f"  run dir: {sh(run_dir)}")
     if hints:  # a sweep's end names the sweep directory instead
-        lines.append(f"  next: uav-hier figures {sh(run_dir)}   uav-hier render run_dir={sh(run_dir)} gif=true")
+        here = sh(run_dir)
+        lines.append(f"  next: uav-hier figures {here}   uav-hier render run_dir={here} gif=true")
     return lines
 
 
@@ -121,7 +123,8 @@ class SweepConsole(Callback):
 
         self._t0 = time.perf_counter()
         self._dir = Path(str(config.hydra.sweep.dir)).expanduser().resolve()
-        shutil.rmtree(self._dir / ".job_outcomes", ignore_errors=True)  # an earlier sweep's into this directory
+        # outcomes of an earlier sweep into this directory are not this one's
+        shutil.rmtree(self._dir / ".job_outcomes", ignore_errors=True)
         launcher = str(config.hydra.launcher.get("_target_", "?")).rsplit(".", 1)[-1]
         n_jobs = config.hydra.launcher.get("n_jobs", None)
         par = f", {n_jobs} at a time" if n_jobs is not None else ""

@@ -54,12 +54,13 @@ class Terminated(KeyboardInterrupt):
 def _on_sigterm(signum, frame) -> None:
     import signal
 
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one checkpoint: a second SIGTERM while it is written waits
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one checkpoint: a second SIGTERM cannot cut it short
     raise Terminated()
 
 
 def _install_sigterm():
-    """SIGTERM -> :class:`Terminated` in this (main) thread; returns the previous handler (None: not installed)."""
+    """SIGTERM -> :class:`Terminated` in this (main) thread; returns the previous handler (None: not
+    installed, outside the main thread)."""
     import signal
     import threading
 
@@ -137,7 +138,8 @@ def _task_eval(cfg, setting: dict | None = None, setting_overrides: List[str] | 
     from hetnet_uav.experiment.runner import eval_slug, evaluate_run
 
     n = evaluate_run(cfg, run_dir=cfg.run_dir, setting=setting, setting_overrides=setting_overrides)
-    return {"eval_episodes": n, "eval_csv": f"{eval_slug(setting_overrides)}.csv" if setting_overrides else "eval.csv"}
+    name = f"{eval_slug(setting_overrides)}.csv" if setting_overrides else "eval.csv"
+    return {"eval_episodes": n, "eval_csv": name}
 
 
 def _eval_setting(argv: List[str]) -> tuple[dict, List[str]] | str:
@@ -151,7 +153,8 @@ def _eval_setting(argv: List[str]) -> tuple[dict, List[str]] | str:
 
     overrides = [a for a in argv if "=" in a and not a.startswith("-") and key(a) != "run_dir"]
     knobs = [a for a in overrides if key(a) in EVAL_KNOBS]
-    settings = [a for a in overrides if key(a) not in EVAL_KNOBS and not key(a).startswith(("hydra.", "hydra/"))]
+    settings = [a for a in overrides
+                if key(a) not in EVAL_KNOBS and not key(a).startswith(("hydra.", "hydra/"))]
     if not settings:
         return {}, []
     saved = [o for o in _saved_overrides(argv, keep_given=True)]
@@ -159,7 +162,8 @@ def _eval_setting(argv: List[str]) -> tuple[dict, List[str]] | str:
     base = [o for o in saved if key(o) not in given_knobs]
     try:
         run_dir = [unquote(a.split("=", 1)[1]) for a in argv if key(a) == "run_dir"][-1]
-        changes = eval_setting_changes(Path(run_dir).expanduser(), base, _hydra_quoted(knobs), _hydra_quoted(settings))
+        changes = eval_setting_changes(Path(run_dir).expanduser(), base, _hydra_quoted(knobs),
+                                       _hydra_quoted(settings))
     except UserError as exc:
         return str(exc)
     except Exception as exc:  # noqa: BLE001 - Hydra's composition errors: one line
@@ -231,9 +235,11 @@ def _wrap_task(command: str, fn: Callable) -> Callable:
             here = sh(os.getcwd())
             if command == "train":
                 _err(f"uav-hier {command}: {why}; continue with: uav-hier train resume=true run_dir={here}")
-                _write_status(status_file, {"status": "interrupted", "signal": "SIGTERM" if term else "SIGINT"})
+                _write_status(status_file, {"status": "interrupted",
+                                            "signal": "SIGTERM" if term else "SIGINT"})
             else:
-                _err(f"uav-hier {command}: {why}; nothing of it was kept (a finished evaluation's files stay); "
+                _err(f"uav-hier {command}: {why}; nothing of it was kept (a finished evaluation's files "
+                     "stay); "
                      f"run it again with: uav-hier {command} run_dir={here}")
             code = EXIT_TERMINATED if term else EXIT_INTERRUPTED
             if multirun:
@@ -275,8 +281,8 @@ def _wrap_task(command: str, fn: Callable) -> Callable:
         if command in ("train", "eval"):
             llm = bool(cfg.method.get("edge_llm", False) or cfg.method.get("haps_llm", False))
             out = summary.get("eval_csv") if isinstance(summary, dict) else None
-            for line in job_summary(command, Path(os.getcwd()), time.perf_counter() - t0, llm, hints=not multirun,
-                                    eval_csv=out):
+            for line in job_summary(command, Path(os.getcwd()), time.perf_counter() - t0, llm,
+                                    hints=not multirun, eval_csv=out):
                 say(line)
         if command == "train" and isinstance(summary, dict) and summary.get("llm"):
             from hetnet_uav.experiment.runner import llm_summary_line
@@ -536,7 +542,8 @@ def _cmd_figures(argv: List[str]) -> int:
         for name, path in out.items():
             print(f"uav-hier figures: wrote {_sh(Path(path).resolve())}")
         if out:
-            print(f"uav-hier figures: {len(out)} files in {_sh(Path(next(iter(out.values()))).resolve().parent)} "
+            where = _sh(Path(next(iter(out.values()))).resolve().parent)
+            print(f"uav-hier figures: {len(out)} files in {where} "
                   f"({time.perf_counter() - t0:.0f} s)")
     else:
         print(out)

@@ -151,16 +151,19 @@ def validate_config(cfg: DictConfig, check_hardware: bool = True) -> DictConfig:
         _check_value(key, value, meta)
     c, s, p = cfg.cognition, cfg.scenario, cfg.physics
     if int(c.memory_k) < 1:  # K = 0 would leave the edge prompt without its in-context examples
-        raise ConfigError("cognition.memory_k", c.memory_k, ">= 1 and <= 100 (K few-shot examples per edge prompt)")
+        raise ConfigError("cognition.memory_k", c.memory_k,
+                          ">= 1 and <= 100 (K few-shot examples per edge prompt)")
     seeds = [int(v) for v in cfg.train.eval_seeds]
     if len(set(seeds)) != len(seeds):
         dup = sorted({v for v in seeds if seeds.count(v) > 1})
-        raise ConfigError("train.eval_seeds", seeds, f"distinct seeds (repeated: {dup}: the same flights twice)")
+        raise ConfigError("train.eval_seeds", seeds,
+                          f"distinct seeds (repeated: {dup}: the same flights twice)")
     haps_min = max(HAPS_MIN_ALTITUDE_M, float(s.airspace_size_m[2]))
     if float(cfg.radio.haps.altitude_m) < haps_min:
         raise ConfigError("radio.haps.altitude_m", cfg.radio.haps.altitude_m,
                           f">= {haps_min:g} m (a platform above the towers and the UAV corridor: at least "
-                          f"{HAPS_MIN_ALTITUDE_M:g} m and the airspace height; the paper's HAPS flies at 20000 m)")
+                          f"{HAPS_MIN_ALTITUDE_M:g} m and the airspace height; the paper's HAPS flies at "
+                          "20000 m)")
     if c.t_llm_s <= c.t_edge_s:
         raise ConfigError("cognition.t_llm_s", c.t_llm_s, f"> cognition.t_edge_s = {c.t_edge_s} (T_LLM > t_edge)")
     if c.t_haps_s <= c.t_cloud_s:

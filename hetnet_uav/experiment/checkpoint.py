@@ -221,8 +221,8 @@ class Checkpointer:
             hint = self._intact_hint()
             if hint:  # the pointer is lost but its checkpoints are not: say how to put one back
                 raise RunError(f"resume=true but {self.meta_path} is missing{hint}")
-            raise RunError(f"resume=true but {self.run_dir} holds no checkpoint (the run stopped before its first "
-                           f"one): start it again with: {restart_command(self.run_dir)}")
+            raise RunError(f"resume=true but {self.run_dir} holds no checkpoint (the run stopped before its "
+                           f"first one): start it again with: {restart_command(self.run_dir)}")
         try:
             data = json.loads(self.meta_path.read_text())
             if not isinstance(data, dict):

@@ -79,7 +79,8 @@ def _resume_seed(cfg, resumes: int) -> int:
 # ----------------------------------------------------------------------------- run directory
 #: Files and folders of a run that a fresh training run would overwrite (``overwrite=true`` removes them).
 RUN_OUTPUTS = ("checkpoint.json", "model.zip", "checkpoints", "episodes.csv", "steps.csv", "eval.csv",
-               "eval.csv.partial", "eval_trajectory.npz", "llm_transcript.jsonl", RUN_CONFIG, "tb", "job_status.json")
+               "eval.csv.partial", "eval_trajectory.npz", "llm_transcript.jsonl", RUN_CONFIG, "tb",
+               "job_status.json")
 
 #: Keys a resume may change (all others must equal the run's saved config): a larger budget
 #: and the output, logging, evaluation and LLM-connection knobs (``docs/outputs.md``).
@@ -160,7 +161,7 @@ def prepare_run_dir(path: Path, overwrite: bool) -> None:
 
     for _, p in segment_files(path / "llm_transcript.jsonl"):  # the transcript's rotated segments
         p.unlink()
-    for p in path.glob("eval_*"):  # evaluations in other settings (uav-hier eval with overrides) of the old model
+    for p in path.glob("eval_*"):  # the old model's evaluations in other settings (uav-hier eval overrides)
         if p.is_file() and p.name != "eval_trajectory.npz":
             p.unlink()
     for name in RUN_OUTPUTS:
@@ -393,12 +394,13 @@ def _train(cfg, path: Path, t0: float) -> dict:
 def check_completed_csvs(path: Path, state: CheckpointState) -> None:
     """A completed run's resume checks its CSVs as an unfinished run's does (field counts, ``episode``
     ids, ``global_step`` order, the recorded digests), without cutting them; :class:`ResumeRefused`."""
-    for name, rows, id_col in (("episodes.csv", state.episodes_rows, "episode"), ("steps.csv", state.steps_rows, None)):
+    for name, rows, id_col in (("episodes.csv", state.episodes_rows, "episode"),
+                               ("steps.csv", state.steps_rows, None)):
         p = path / name
         if not p.is_file():
             if rows:
-                raise ResumeRefused(f"cannot resume the CSVs of {path}: {p} is missing but the checkpoint counts "
-                                    f"{rows} rows in it")
+                raise ResumeRefused(f"cannot resume the CSVs of {path}: {p} is missing but the checkpoint "
+                                    f"counts {rows} rows in it")
             continue
         if name == "episodes.csv":
             columns = EPISODE_COLUMNS
@@ -533,7 +535,8 @@ def eval_setting_changes(run_dir: str | os.PathLike, saved_overrides: list[str],
     keys |= {k for k in new_flat if any(k == n or k.startswith(n + ".") for n in named)
              and new_flat.get(k) != run_flat.get(k)}
     changes = {}
-    for key in sorted(keys, key=lambda k: (not k.startswith("method."), k)):  # a changed method explains the rest
+    # a changed method is named first: it explains the rest
+    for key in sorted(keys, key=lambda k: (not k.startswith("method."), k)):
         if key in EVAL_KNOBS or key == "run_dir" or new_flat.get(key) == run_flat.get(key):
             continue
         if key.startswith(EVAL_ACTING_LEARNER):
@@ -541,7 +544,8 @@ def eval_setting_changes(run_dir: str | os.PathLike, saved_overrides: list[str],
             continue
         for prefix, why in EVAL_FIXED:
             if key == prefix or (prefix.endswith(".") and key.startswith(prefix)):
-                raise RunError(f"eval cannot apply {key} ({run_flat.get(key)!r} -> {new_flat.get(key)!r}): {why}")
+                raise RunError(f"eval cannot apply {key} ({run_flat.get(key)!r} -> {new_flat.get(key)!r}): "
+                               f"{why}")
         changes[key] = new_flat.get(key)
     return changes
 
@@ -668,7 +672,7 @@ def _write_eval_sidecar(path: Path, csv_name: str, trained_cfg, run_cfg, setting
         "eval_duration_s": float(run_cfg.train.eval_duration_s),
         "shield": None if shield is None else {"decisions": int(shield.n_decisions),
                                                "replaced": int(shield.n_replaced)},
-        "llm_transcript": "not written (an evaluation in another setting keeps the run's transcript as it is)",
+        "llm_transcript": "not written (an evaluation in another setting leaves the run's transcript alone)",
     }
     out = path / (Path(csv_name).stem + ".yaml")
     write_atomic(out, OmegaConf.to_yaml(OmegaConf.create(info)))
