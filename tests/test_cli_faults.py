@@ -149,6 +149,20 @@ def test_a_sweep_exits_non_zero_when_a_job_fails_or_is_refused(tmp_path, capsys,
     assert json.loads((sweep / "0" / "job_status.json").read_text())["status"] == "completed"
 
 
+def test_a_joblib_sweep_into_a_used_directory_exits_5(tmp_path):
+    """The default launcher runs jobs in other processes: their outcomes still reach the sweep's end."""
+    sweep = tmp_path / "sweep"
+    args = ["train", "-m", *SMOKE, "seed=0", "hydra.sweep.subdir=${hydra.job.num}", f"hydra.sweep.dir={sweep}"]
+    first = subprocess.run([sys.executable, "-m", "hetnet_uav", *args], cwd=tmp_path, capture_output=True,
+                           text=True, env=dict(os.environ, PYTHONPATH=str(ROOT)), check=False)
+    assert first.returncode == 0, first.stderr
+    _one_line(first.stdout, "sweep done", "1 completed")
+    again = subprocess.run([sys.executable, "-m", "hetnet_uav", *args], cwd=tmp_path, capture_output=True,
+                           text=True, env=dict(os.environ, PYTHONPATH=str(ROOT)), check=False)
+    assert again.returncode == EXIT_SWEEP_FAILED, again.stdout + again.stderr
+    _one_line(again.stdout, "sweep done", "1 refused", f"exit {EXIT_SWEEP_FAILED}")
+
+
 def test_a_sweep_with_degraded_jobs_says_so_and_exits_4(tmp_path, capsys, monkeypatch):
     from hetnet_uav.experiment import runner
 

@@ -151,6 +151,13 @@ class SweepConsole(Callback):
             status[s] = status.get(s, 0) + 1
             if s not in ("completed",):
                 bad.append(f"{s}: {sh(rec.get('dir', f.stem))}")
+        if not status:  # no job recorded an outcome (jobs that cannot write here): count their status files
+            for f in sorted(self._dir.glob("*/job_status.json")):
+                try:
+                    st = str(json.loads(f.read_text()).get("status", "unknown"))
+                except (ValueError, OSError, AttributeError):
+                    st = "unknown"
+                status[st] = status.get(st, 0) + 1
         code = sweep_exit_code(status)
         SWEEP_EXIT = code
         counts = ", ".join(f"{v} {k}" for k, v in sorted(status.items())) or "no job status"

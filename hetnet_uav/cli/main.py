@@ -189,7 +189,8 @@ def _job_outcome(status: str, code: int) -> None:
 
     try:
         hc = HydraConfig.get()
-        out = Path(str(hc.sweep.dir)) / ".job_outcomes"
+        # a relative sweep dir is relative to where the sweep started (a job runs in its own directory)
+        out = Path(str(hc.runtime.cwd)) / Path(str(hc.sweep.dir)).expanduser() / ".job_outcomes"
         out.mkdir(parents=True, exist_ok=True)
         write_json_atomic(out / f"{int(hc.job.num)}.json", {"status": status, "exit_code": int(code),
                                                             "dir": os.getcwd()})
