@@ -136,6 +136,9 @@ def test_read_only_output_directory_is_one_line_for_every_command(mount_point, c
     for argv in cases:
         assert main(argv) == EXIT_USER_ERROR, argv
         _one_line_error(capsys.readouterr().err, "is not writable", str(mnt), "Read-only file system")
+    assert main(["figures", str(run)]) == EXIT_USER_ERROR  # issue 34 item 13: not exit 1 with an OSError
+    _one_line_error(capsys.readouterr().err, "uav-hier figures: cannot write the figures into", str(run),
+                    "Read-only file system", "--out")
 
 
 # ----------------------------------------------------------------------------- full disk, status files

@@ -9,8 +9,11 @@ Exit codes (docs/outputs.md): 0 completed (also ``completed_degraded`` within
 ``cognition.max_failure_fraction``), 1 an unexpected error, 2 a user or run-directory
 error (bad value, unwritable / full / busy directory, refused resume), 3 a layer not
 built, 4 completed but an LLM tier's failure fraction exceeded
-``cognition.max_failure_fraction``, 130 interrupted. ``job_status.json`` is written
-atomically (never empty).
+``cognition.max_failure_fraction`` (a sweep: some job completed degraded), 5 a sweep in which
+some job failed, was refused or interrupted, 130 interrupted (Ctrl-C), 143 terminated
+(SIGTERM, handled as Ctrl-C: a checkpoint and a status). ``job_status.json`` is written
+atomically (never empty). Paths are quoted where printed in a command (for the shell) and
+where handed to Hydra (for its override grammar).
 """
 
 from __future__ import annotations
