@@ -12,7 +12,6 @@ from .errors import UserError
 from .fields import describe_range
 from .root import RootConfig
 
-
 #: Lowest accepted HAPS altitude [m]: a stratospheric platform far above the masts (~25 m) and the
 #: UAV corridor (<= the airspace height); the paper's HAPS is at 20 km.
 HAPS_MIN_ALTITUDE_M = 1000.0
