@@ -84,3 +84,19 @@ def test_the_evaluation_knobs_still_go_to_eval_csv(run):
     assert main(["eval", f"run_dir={run}", "train.eval_seeds=[8]", "train.eval_duration_s=2"]) == 0
     ev = pd.read_csv(run / "eval.csv")
     assert set(ev.seed) == {8}
+
+
+def test_cognition_overrides_reach_the_tiers_of_a_hierarchical_run(tmp_path, capsys):
+    run = tmp_path / "hier"
+    assert main(["train", *TRAIN, "method=hier_llm", f"hydra.run.dir={run}"]) == 0
+    transcript = (run / "llm_transcript.jsonl").read_bytes()
+    capsys.readouterr()
+    # the trained run asks the edge LLM on its threshold trigger; "always" asks it every T_LLM
+    assert main(["eval", f"run_dir={run}", "cognition.trigger=always"]) == 0
+    out = capsys.readouterr().out
+    own, other = pd.read_csv(run / "eval.csv"), pd.read_csv(run / "eval_cognition.trigger-always.csv")
+    assert other.llm_calls.sum() > own.llm_calls.sum()
+    assert f"edge-LLM failures/calls in this evaluation: {other.llm_failures.sum()}/{other.llm_calls.sum()}" in out
+    assert _sidecar(run, "eval_cognition.trigger-always")["changed"] == {
+        "cognition.trigger": {"trained": "threshold", "eval": "always"}}
+    assert (run / "llm_transcript.jsonl").read_bytes() == transcript  # the run's history is not appended to

@@ -64,6 +64,17 @@ def eval_metrics(run_dir: Path, name: str = "eval.csv") -> tuple[int, dict[str, 
     return len(df), {k: float(df[k].mean()) for k, _, _ in METRICS if k in df and len(df)}
 
 
+def _csv_llm(path: Path) -> tuple[int, int]:
+    """(llm_calls, llm_failures) summed over an evaluation file's rows (0, 0 when unreadable)."""
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(path, usecols=["llm_calls", "llm_failures"])
+    except (ValueError, OSError):
+        return 0, 0
+    return int(df.llm_calls.sum()), int(df.llm_failures.sum())
+
+
 def job_summary(command: str, run_dir: Path, wall_s: float, llm: bool, hints: bool = True,
                 eval_csv: str | None = None) -> list[str]:
     """The closing lines of a train / eval job: the four metrics, LLM failures, where things are.
@@ -78,7 +89,10 @@ def job_summary(command: str, run_dir: Path, wall_s: float, llm: bool, hints: bo
         head = f"uav-hier {command}: done in {fmt_duration(wall_s)}; eval over {n} flights: {metrics}"
     else:
         head = f"uav-hier {command}: done in {fmt_duration(wall_s)}; no evaluation rows"
-    if llm:
+    if llm and name != "eval.csv":  # another setting's evaluation is not in the run's transcript: its rows
+        calls, fails = _csv_llm(run_dir / name)
+        head += f"; edge-LLM failures/calls in this evaluation: {fails}/{calls}"
+    elif llm:
         counts = llm_counts(run_dir)
         tiers = ", ".join(f"{t} {f}/{c}" for t, (c, f) in sorted(counts.items())) or "no calls"
         head += f"; LLM failures/calls: {tiers}"
