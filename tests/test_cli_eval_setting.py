@@ -96,7 +96,8 @@ def test_cognition_overrides_reach_the_tiers_of_a_hierarchical_run(tmp_path, cap
     out = capsys.readouterr().out
     own, other = pd.read_csv(run / "eval.csv"), pd.read_csv(run / "eval_cognition.trigger-always.csv")
     assert other.llm_calls.sum() > own.llm_calls.sum()
-    assert f"edge-LLM failures/calls in this evaluation: {other.llm_failures.sum()}/{other.llm_calls.sum()}" in out
+    counts = f"{other.llm_failures.sum()}/{other.llm_calls.sum()}"
+    assert f"edge-LLM failures/calls in this evaluation: {counts}" in out
     assert _sidecar(run, "eval_cognition.trigger-always")["changed"] == {
         "cognition.trigger": {"trained": "threshold", "eval": "always"}}
     assert (run / "llm_transcript.jsonl").read_bytes() == transcript  # the run's history is not appended to
