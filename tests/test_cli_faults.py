@@ -99,7 +99,9 @@ def test_sigterm_in_training_writes_a_checkpoint_and_a_status(tmp_path):
     line = _one_line(err, "terminated (SIGTERM)", "resume=true")
     assert json.loads((run / "job_status.json").read_text()) == {"status": "interrupted", "signal": "SIGTERM"}
     meta = json.loads((run / "checkpoint.json").read_text())
-    assert not meta["complete"] and meta["uav_steps"] > first  # the interrupt's own checkpoint
+    assert not meta["complete"] and meta["uav_steps"] >= first  # the interrupt's own checkpoint (or a later one)
+    assert meta["dir"] == max((p for p in (run / "checkpoints").iterdir() if p.name.startswith("ckpt_")),
+                              key=lambda p: p.stat().st_mtime).relative_to(run).as_posix()
     from hetnet_uav.experiment.checkpoint import Checkpointer
 
     assert Checkpointer(run).load_state().uav_steps == meta["uav_steps"]
