@@ -192,7 +192,8 @@ def summary_markdown(table: pd.DataFrame, problems: Sequence[str] = (), not_draw
     """The summary table as Markdown (``mean ± 95 % CI half-width``; reference policies marked),
     then the missing / failed jobs, the figures not drawn and why, and notes on the figures."""
     metrics = [m for m in SUMMARY_METRICS if f"{m}_mean" in table.columns]
-    header = ["method", "M", "B", "seeds", "budget [UAV transitions]"] + [
+    regime = "cross_tier" in table.columns
+    header = ["method", "M", "B"] + (["cross-tier"] if regime else []) + ["seeds", "budget [UAV transitions]"] + [
         f"{SUMMARY_METRICS[m][0]} [{SUMMARY_METRICS[m][1]}]" for m in metrics]
     lines = ["# Final metrics (evaluation, greedy policy)", "",
              "Mean over seeds ± half-width of the 95 % Student-t confidence interval "
@@ -210,7 +211,8 @@ def summary_markdown(table: pd.DataFrame, problems: Sequence[str] = (), not_draw
         if is_reference(row["method"]) and "(reference)" not in name:
             name += " (reference)"
         b = int(row.get("budget_uav_steps", 0) or 0)
-        cells = [name, str(row["num_uavs"]), str(row["num_tbs"]), seeds, f"{b:,}" if b else "– (no training)"]
+        cells = [name, str(row["num_uavs"]), str(row["num_tbs"]), *([str(row["cross_tier"])] if regime else []),
+                 seeds, f"{b:,}" if b else "– (no training)"]
         cells += [cell(row[f"{m}_mean"], row[f"{m}_ci95"]) for m in metrics]
         lines.append("| " + " | ".join(cells) + " |")
     if any(is_reference(m) for m in table.get("method", [])):
@@ -223,3 +225,34 @@ def summary_markdown(table: pd.DataFrame, problems: Sequence[str] = (), not_draw
     if notes:
         lines += ["", "## Notes on the figures", ""] + [f"- {p}" for p in notes]
     return "\n".join(lines) + "\n"
+
+
+def binned_training_curves(runs: Sequence[RunRecord], metric: str) -> pd.DataFrame:
+    """Training curve per method from results-set bins (:attr:`RunRecord.bins`): per bin of
+    training progress the mean over seeds of each seed's bin mean, with the 95 % t interval.
+
+    Returns the columns of :func:`training_curves`; ``episode`` holds the bin centre in UAV
+    transitions (progress x the method's budget) and ``window`` the bin width in UAV transitions.
+    """
+    col = f"{metric}_mean"
+    per_method: Dict[str, List[RunRecord]] = defaultdict(list)
+    for r in runs:
+        if is_reference(r.method) or r.bins is None or r.bins.empty or col not in r.bins.columns:
+            continue
+        per_method[r.method].append(r)
+    frames = []
+    for method in sorted(per_method, key=method_sort_key):
+        group = per_method[method]
+        n_bins = min(len(r.bins) for r in group)
+        stack = np.stack([r.bins[col].to_numpy(dtype=float)[:n_bins] for r in group])
+        if not np.isfinite(stack).any():
+            continue
+        mean, half, n = mean_ci_columns(stack)
+        budget = float(min(r.budget_uav_steps or 0 for r in group))
+        progress = group[0].bins["progress"].to_numpy(dtype=float)[:n_bins]
+        frames.append(pd.DataFrame({"method": method, "episode": progress * budget, "mean": mean, "ci95": half,
+                                    "n_seeds": n, "window": int(round(budget / max(n_bins, 1)))}))
+    if not frames:
+        return pd.DataFrame(columns=["method", "episode", "mean", "ci95", "n_seeds", "window"])
+    out = pd.concat(frames, ignore_index=True)
+    return out[np.isfinite(out["mean"].to_numpy(dtype=float))].reset_index(drop=True)

@@ -30,13 +30,34 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from .aggregate import (REFERENCE_METHODS, aggregate_final, final_values, is_reference, method_label,
-                        method_sort_key, summary_markdown, summary_table, training_curves)
+from .aggregate import (REFERENCE_METHODS, aggregate_final, binned_training_curves, final_values, is_reference,
+                        method_label, method_sort_key, summary_markdown, summary_table, training_curves)
 from .loading import AnalysisInputError, RunRecord, RunSet, load_runs
+from .regimes import check_not_mixed, provenance_header, provenance_lines, regime_label
 
 log = logging.getLogger(__name__)
 
 FIGURE_NAMES = ("fig3a_transport_reward", "fig3b_survival", "fig3c_comm_reward_vs_tbs", "fig3d_ho_prob_vs_uavs")
+#: Fig. 3c of the other radio regime, drawn when the runs hold both (docs/modeling/radio.md).
+FIG3C_OTHER = "fig3c_comm_reward_vs_tbs_separate_carriers"
+
+#: The radio regime of the paper's Fig. 3c (``radio.cross_tier_interference``): the paper explains
+#: its dip at B = 1-2 by TBS-HAPS interference, i.e. tiers that share the carrier.
+FIG3C_CROSS_TIER = True
+#: The regime of Fig. 3a, 3b and 3d: the radio model's default (separate carriers, Table I's
+#: 2.0 / 2.1 GHz); used when the runs at a setting hold both regimes.
+DEFAULT_CROSS_TIER = False
+
+
+def _in_regime(runs: Sequence[RunRecord], cross_tier: Optional[bool]) -> List[RunRecord]:
+    """Runs of that regime; runs whose config does not say (old run directories) count as any."""
+    return [r for r in runs if r.cross_tier is None or r.cross_tier == cross_tier]
+
+
+def _prefer_regime(runs: Sequence[RunRecord], preferred: bool) -> List[RunRecord]:
+    """The runs of ``preferred`` when there are any, else all of them (one regime, or unrecorded)."""
+    chosen = [r for r in runs if r.cross_tier == preferred]
+    return chosen if chosen and len(chosen) < len(runs) else list(runs)
 
 METHOD_STYLE = {
     "hier_llm": {"color": "tab:red", "marker": "o"},
@@ -113,7 +134,8 @@ def _new_figure() -> Tuple[Figure, "object"]:
 
 
 def plot_training_curves(curves: pd.DataFrame, ylabel: str, title: str, references: Optional[pd.DataFrame] = None,
-                         y_from_zero: bool = False, notes: Sequence[str] = (), y_max: Optional[float] = None) -> Figure:
+                         y_from_zero: bool = False, notes: Sequence[str] = (), y_max: Optional[float] = None,
+                         binned: bool = False) -> Figure:
     """One line per method (``gid`` = method) and its CI band (``gid`` = method + ``_ci``);
     reference policies as muted horizontal lines at their evaluation mean (``gid`` = method).
 
@@ -124,6 +146,8 @@ def plot_training_curves(curves: pd.DataFrame, ylabel: str, title: str, referenc
         y_from_zero: a bounded quantity (survival): the y-axis starts at 0.
         y_max: the quantity's upper bound (survival: T_max in steps); CI bands are clipped to
             [0, y_max] and the axis ends just above it (a 2-seed t-band reaches far past T_max).
+        binned: ``curves`` come from :func:`aggregate.binned_training_curves` (x in UAV
+            transitions, one point per bin of training) rather than a moving average.
     """
     fig, ax = _new_figure()
     n_seeds = []
@@ -146,9 +170,15 @@ def plot_training_curves(curves: pd.DataFrame, ylabel: str, title: str, referenc
             ax.axhline(float(r["mean"].mean()), color=st["color"], ls=st["ls"], lw=REFERENCE_LW, gid=method,
                        label=f"{method_label(method)}: eval mean ({_n_label(r['n_seeds'])})")
     window = int(curves["window"].iloc[0]) if len(curves) else 1
-    ax.set_xlabel("UAV-episode (index in order of ending)")
     ax.set_ylabel(ylabel)
-    ax.set_title(f"{title}\nmoving average over {window} UAV-episodes; {interval_note(n_seeds)}", fontsize=9)
+    if binned:
+        n_bins = int(curves.groupby("method").size().max()) if len(curves) else 0
+        ax.set_xlabel("training progress [UAV transitions]")
+        ax.set_title(f"{title}\nmean of the UAV-episodes ending in each of {n_bins} bins of training; "
+                     f"{interval_note(n_seeds)}", fontsize=9)
+    else:
+        ax.set_xlabel("UAV-episode (index in order of ending)")
+        ax.set_title(f"{title}\nmoving average over {window} UAV-episodes; {interval_note(n_seeds)}", fontsize=9)
     if y_from_zero:
         top = max(ax.get_ylim()[1], 1e-12) if y_max is None else 1.05 * y_max
         ax.set_ylim(bottom=0.0, top=top)
@@ -317,7 +347,7 @@ def _sweep_notes(runs: Sequence[RunRecord], fixed: str, fixed_value: int, x: str
 
 def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, reference_uavs: int = 20,
                  reference_tbs: int = 4, notes: Optional[Dict[str, List[str]]] = None, m_scale: str = "auto",
-                 ho_scale: str = "auto") -> Tuple[Dict[str, Figure], Dict[str, str]]:
+                 ho_scale: str = "auto", set_info: Optional[dict] = None) -> Tuple[Dict[str, Figure], Dict[str, str]]:
     """Draw Fig. 3a-d from the complete runs of ``runset``.
 
     Args:
@@ -333,6 +363,12 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
             ``linear`` or ``log``.
         ho_scale: the handover-probability axis of Fig. 3d, ``auto`` (log when the means span
             more than two decades, e.g. with the random reference's 0.8), ``linear`` or ``log``.
+        set_info: ``results_set.json`` of a results set (its command goes into the footers).
+
+    Each figure draws one regime (:mod:`hetnet_uav.analysis.regimes`); runs that differ in
+    anything but the swept key and the seed raise :class:`regimes.MixedRunsError`. Fig. 3c is
+    drawn for :data:`FIG3C_CROSS_TIER` and, when the runs hold the other regime too, again as
+    :data:`FIG3C_OTHER`.
 
     Returns:
         ``(figures, skipped)``: name -> Figure for the figures with data, and name -> reason
@@ -342,22 +378,26 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
     figures: Dict[str, Figure] = {}
     skipped: Dict[str, str] = {}
     notes = notes if notes is not None else {}
+    set_info = set_info or {}
     setting = _pick_setting(runs, reference_uavs, reference_tbs)
     if setting is None:
         return figures, {name: "no complete run" for name in FIGURE_NAMES}
     m, b = setting
-    curve_runs = [r for r in runs if (r.num_uavs, r.num_tbs) == setting]
+    curve_runs = _prefer_regime([r for r in runs if (r.num_uavs, r.num_tbs) == setting], DEFAULT_CROSS_TIER)
     learned = [r for r in curve_runs if not is_reference(r.method)]
     refs = [r for r in curve_runs if is_reference(r.method)]
     dt_s = next((r.dt_s for r in curve_runs if np.isfinite(r.dt_s)), None)
     step = f"{dt_s:g} s control steps" if dt_s else "control steps"
+    binned = any(not r.bins.empty for r in learned)
     for name, metric, ylabel, title, from_zero in (
         ("fig3a_transport_reward", "transport_reward", r"Transportation reward $\sum_t R^m_{\mathrm{tran},t}$",
          f"(a) Transportation reward, M = {m} UAVs, B = {b} TBSs", False),
         ("fig3b_survival", "survival_steps", f"Survival (episode length) [{step}]",
          f"(b) Survival (episode length), M = {m} UAVs, B = {b} TBSs", True),
     ):
-        curves = training_curves(learned, metric, smoothing_window)
+        check_not_mixed(curve_runs, name)
+        curves = (binned_training_curves(learned, metric) if binned
+                  else training_curves(learned, metric, smoothing_window))
         if curves.empty:
             if not learned:
                 skipped[name] = f"no learned method at M={m}, B={b} (reference policies have no training curve)"
@@ -367,39 +407,56 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
             continue
         ref_agg = aggregate_final(final_values(refs, metric), by=("method",))
         fig_notes = [budget_note(curve_runs)]
-        other = [r for r in runs if (r.num_uavs, r.num_tbs) != setting]
+        other = [r for r in runs if r not in curve_runs]
         if other:
-            fig_notes.append(f"drawn at M = {m}, B = {b}; left out {len(other)} runs at other settings")
+            fig_notes.append(f"drawn at M = {m}, B = {b}, {_regime_words(curve_runs)}; left out {len(other)} runs "
+                             "at other settings or regimes")
         notes[name] = fig_notes
         t_max = _t_max_steps(curve_runs) if metric == "survival_steps" else None
         figures[name] = plot_training_curves(curves, ylabel, title, references=ref_agg, y_from_zero=from_zero,
-                                             notes=fig_notes, y_max=t_max)
+                                             notes=fig_notes + provenance_lines(curve_runs, set_info), y_max=t_max,
+                                             binned=binned)
 
     m_c = _pick_value([r.num_uavs for r in runs], reference_uavs)
-    agg_c = aggregate_final(final_values([r for r in runs if r.num_uavs == m_c], "comm_reward"),
-                            by=("method", "num_tbs"))
-    if agg_c.empty:
-        skipped["fig3c_comm_reward_vs_tbs"] = "no evaluation rows with comm_reward"
-    else:
-        notes["fig3c_comm_reward_vs_tbs"] = [budget_note([r for r in runs if r.num_uavs == m_c]),
-                                             *_sweep_notes(runs, "num_uavs", m_c, "num_tbs", "M", "B", agg_c)]
-        figures["fig3c_comm_reward_vs_tbs"] = plot_sweep(
+    at_m = [r for r in runs if r.num_uavs == m_c]
+    regimes_c = sorted({r.cross_tier for r in at_m if r.cross_tier is not None})
+    panels = [("fig3c_comm_reward_vs_tbs", _in_regime(at_m, FIG3C_CROSS_TIER) if len(regimes_c) > 1 else at_m)]
+    if len(regimes_c) > 1:
+        panels.append((FIG3C_OTHER, _in_regime(at_m, not FIG3C_CROSS_TIER)))
+    for name, sel in panels:
+        check_not_mixed(sel, name, swept=("scenario.num_tbs",))
+        agg_c = aggregate_final(final_values(sel, "comm_reward"), by=("method", "num_tbs"))
+        if agg_c.empty:
+            skipped[name] = "no evaluation rows with comm_reward"
+            continue
+        notes[name] = [budget_note(sel), _regime_words(sel),
+                       *_sweep_notes([r for r in runs if r in sel or r.num_uavs != m_c], "num_uavs", m_c, "num_tbs",
+                                     "M", "B", agg_c)]
+        figures[name] = plot_sweep(
             agg_c, "num_tbs", "Number of TBSs $B$", r"Communication reward $\overline{\mathrm{WR}}$ [Mbps]",
             f"(c) Communication reward vs number of TBSs, M = {m_c} UAVs", y_from_zero=True,
-            notes=notes["fig3c_comm_reward_vs_tbs"])
+            notes=notes[name] + provenance_lines(sel, set_info))
     b_d = _pick_value([r.num_tbs for r in runs], reference_tbs)
-    agg_d = aggregate_final(final_values([r for r in runs if r.num_tbs == b_d], "ho_prob"),
-                            by=("method", "num_uavs"))
+    sel_d = _prefer_regime([r for r in runs if r.num_tbs == b_d], DEFAULT_CROSS_TIER)
+    check_not_mixed(sel_d, "fig3d_ho_prob_vs_uavs", swept=("scenario.num_uavs",))
+    agg_d = aggregate_final(final_values(sel_d, "ho_prob"), by=("method", "num_uavs"))
     if agg_d.empty:
         skipped["fig3d_ho_prob_vs_uavs"] = "no evaluation rows with ho_prob"
     else:
-        notes["fig3d_ho_prob_vs_uavs"] = [budget_note([r for r in runs if r.num_tbs == b_d]),
-                                          *_sweep_notes(runs, "num_tbs", b_d, "num_uavs", "B", "M", agg_d)]
+        notes["fig3d_ho_prob_vs_uavs"] = [budget_note(sel_d),
+                                          *_sweep_notes([r for r in runs if r in sel_d or r.num_tbs != b_d],
+                                                        "num_tbs", b_d, "num_uavs", "B", "M", agg_d)]
         figures["fig3d_ho_prob_vs_uavs"] = plot_sweep(
             agg_d, "num_uavs", "Number of UAVs $M$", "Handover probability [handovers per control step]",
             f"(d) Handover probability vs number of UAVs, B = {b_d} TBSs", y_from_zero=True,
-            notes=notes["fig3d_ho_prob_vs_uavs"], x_scale=m_scale, y_scale=ho_scale)
+            notes=notes["fig3d_ho_prob_vs_uavs"] + provenance_lines(sel_d, set_info), x_scale=m_scale,
+            y_scale=ho_scale)
     return figures, skipped
+
+
+def _regime_words(runs: Sequence[RunRecord]) -> str:
+    values = sorted({r.cross_tier for r in runs if r.cross_tier is not None})
+    return "radio: " + (regime_label(values[0]) if len(values) == 1 else "regime not recorded")
 
 
 # --------------------------------------------------------------------------- entry point
@@ -434,12 +491,15 @@ def make_figures(dirs: Sequence[os.PathLike | str] | os.PathLike | str, out_dir:
     if not runset.complete:
         raise AnalysisInputError(f"no complete run to draw ({len(problems)} problems; first: {problems[0]})")
     first = Path(dirs if isinstance(dirs, (str, os.PathLike)) else dirs[0]).expanduser()
+    from .results import is_results_set, read_set
+
+    set_info = read_set(first) if is_results_set(first) else {}
     out = Path(out_dir).expanduser() if out_dir is not None else first / "figures"
     out.mkdir(parents=True, exist_ok=True)
     written: Dict[str, Path] = {}
     notes: Dict[str, List[str]] = {}
     figures, skipped = draw_figures(runset, smoothing_window, reference_uavs, reference_tbs, notes=notes,
-                                    m_scale=m_scale, ho_scale=ho_scale)
+                                    m_scale=m_scale, ho_scale=ho_scale, set_info=set_info)
     for name, fig in figures.items():
         for fmt in formats:
             path = out / f"{name}.{fmt}"
@@ -450,12 +510,24 @@ def make_figures(dirs: Sequence[os.PathLike | str] | os.PathLike | str, out_dir:
         not_drawn.append(f"{name}: {reason}")
         log.warning("figure %s not drawn: %s", name, reason)
     failed = [r for r in runset.runs if r.status in ("failed", "incomplete")]
-    table = summary_table(runset.complete, failed)
+    table = _summary_by_regime(runset.complete, failed)
     written["summary.csv"] = out / "summary.csv"
     table.to_csv(written["summary.csv"], index=False)
     written["summary.md"] = out / "summary.md"
     note_lines = [f"{name}: {line}" for name, lines in notes.items() for line in lines]
-    written["summary.md"].write_text(summary_markdown(table, problems, not_drawn, note_lines))
+    from .claims import claims_markdown
+    from .convergence import convergence_markdown, convergence_table
+
+    conv = convergence_table(runset.complete)
+    written["convergence.csv"] = out / "convergence.csv"
+    conv.to_csv(written["convergence.csv"], index=False)
+    header = "## Provenance\n\n" + provenance_header(runset.complete, set_info)
+    md = summary_markdown(table, problems, not_drawn, note_lines)
+    title, rest = md.split("\n", 1)
+    written["summary.md"].write_text(f"{title}\n\n{header}{rest}\n{convergence_markdown(conv)}")
+    written["claims.md"] = out / "claims.md"
+    written["claims.md"].write_text(claims_markdown(runset, header=header, num_uavs=reference_uavs,
+                                                    num_tbs=reference_tbs))
     problems_path = out / "problems.txt"
     if problems:
         problems_path.write_text("\n".join(problems) + "\n")
@@ -463,6 +535,20 @@ def make_figures(dirs: Sequence[os.PathLike | str] | os.PathLike | str, out_dir:
     elif problems_path.exists():
         problems_path.unlink()  # stale list from an earlier call
     return written
+
+
+def _summary_by_regime(runs: Sequence[RunRecord], failed: Sequence[RunRecord]) -> pd.DataFrame:
+    """:func:`aggregate.summary_table` per radio regime, with a ``cross_tier`` column when the
+    runs record it (a setting of two regimes is two rows, never one mean)."""
+    regimes = sorted({r.cross_tier for r in [*runs, *failed]}, key=lambda v: (v is None, bool(v)))
+    if regimes == [None]:
+        return summary_table(runs, failed)
+    tables = []
+    for xt in regimes:
+        t = summary_table([r for r in runs if r.cross_tier == xt], [r for r in failed if r.cross_tier == xt])
+        t.insert(3, "cross_tier", "–" if xt is None else ("on" if xt else "off"))
+        tables.append(t)
+    return pd.concat(tables, ignore_index=True)
 
 
 __all__: List[str] = ["make_figures", "draw_figures", "plot_training_curves", "plot_sweep", "FIGURE_NAMES",

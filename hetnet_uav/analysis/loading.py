@@ -30,6 +30,26 @@ _SKIP_DIRS = {"checkpoints", "tb", "figures", ".submitit", "__pycache__"}
 #: How deep below a given directory run directories are searched for.
 MAX_SEARCH_DEPTH = 5
 
+#: Config keys that say how a job was run, not what it computed (never part of a run key).
+RUN_NOISE_KEYS = ("run_dir", "resume", "overwrite", "train.progress", "train.tensorboard", "train.device",
+                  "train.torch_threads", "train.log_every_s", "train.save_replay_buffer", "train.eval_trajectory",
+                  "train.checkpoint_every_uav_steps")
+
+
+def is_noise_key(key: str) -> bool:
+    return key in RUN_NOISE_KEYS or key.startswith("hydra.")
+
+
+def flatten_config(cfg, prefix: str = "") -> dict:
+    """``{"a.b.c": value}`` of a nested dict (lists kept as values)."""
+    out: dict = {}
+    for k, v in (cfg or {}).items():
+        if isinstance(v, dict):
+            out.update(flatten_config(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
 
 class AnalysisInputError(UserError, ValueError):
     """A directory given to the analysis is empty, missing or not a hetnet-uav run. One line;
@@ -76,10 +96,29 @@ class RunRecord:
     t_max_steps: Optional[int] = None  # T_max in control steps (the bound of survival), from the config
     episodes: pd.DataFrame = field(default_factory=pd.DataFrame, repr=False)
     eval: pd.DataFrame = field(default_factory=pd.DataFrame, repr=False)
+    #: the resolved config, flattened (``{"radio.cross_tier_interference": True, ...}``)
+    config: dict = field(default_factory=dict, repr=False)
+    #: learning-curve bins of a results-set entry (:func:`hetnet_uav.analysis.results.learning_curve_bins`);
+    #: empty for a run directory (its episodes.csv is read instead)
+    bins: pd.DataFrame = field(default_factory=pd.DataFrame, repr=False)
+    #: commit, command, dates of the run (results sets; ``provenance.json`` of a run directory)
+    provenance: dict = field(default_factory=dict, repr=False)
 
     @property
     def complete(self) -> bool:
         return self.status == "complete"
+
+    @property
+    def cross_tier(self) -> Optional[bool]:
+        """``radio.cross_tier_interference`` of the run (None when its config does not say)."""
+        value = self.config.get("radio.cross_tier_interference")
+        return None if value is None else bool(value)
+
+    @property
+    def config_key(self) -> Tuple:
+        """Every config value that can change what the run computes (:data:`RUN_NOISE_KEYS` left
+        out), seed included: two runs with the same key are the same experiment."""
+        return tuple(sorted((k, repr(v)) for k, v in self.config.items() if not is_noise_key(k)))
 
     @property
     def setting(self) -> Tuple[str, int, int]:
@@ -141,6 +180,15 @@ def load_runs(dirs: Sequence[os.PathLike | str] | os.PathLike | str) -> RunSet:
             raise AnalysisInputError(f"{d}: no such directory")
         if not d.is_dir():
             raise AnalysisInputError(f"{d}: not a directory (give a run or multirun directory)")
+        from .results import is_results_set, load_results
+
+        if is_results_set(d):  # results/<set>/: entries, not run directories
+            sub = load_results(d)
+            for r in sub.runs:
+                runs[r.path.resolve()] = r
+            missing += sub.missing
+            skipped += sub.skipped
+            continue
         run_dirs, multirun_dirs = _find(d)
         found_here: List[RunRecord] = []
         foreign_here: List[str] = []
@@ -175,19 +223,20 @@ def load_runs(dirs: Sequence[os.PathLike | str] | os.PathLike | str) -> RunSet:
 
 
 def _mark_duplicates(runs: List[RunRecord]) -> None:
-    """Of complete runs with the same (method, M, B, seed) keep the newest eval.csv, so that a
-    setting swept twice (e.g. M = 20, B = 4 in fig3c and fig3d) does not count a seed twice."""
+    """Of complete runs with the same method, M, B, seed and config (:attr:`RunRecord.config_key`:
+    the radio regime included) keep the newest eval.csv, so that a setting swept twice (e.g.
+    M = 20, B = 4 in fig3c and fig3d) does not count a seed twice; runs of another regime stay."""
     groups: dict = {}
     for r in runs:
         if r.complete:
-            groups.setdefault((*r.setting, r.seed), []).append(r)
+            groups.setdefault((*r.setting, r.seed, r.config_key), []).append(r)
     for group in groups.values():
         if len(group) < 2:
             continue
         group.sort(key=lambda r: (r.path / "eval.csv").stat().st_mtime, reverse=True)
         for r in group[1:]:
             r.status = "duplicate"
-            r.reason = f"same method, M, B and seed as {group[0].path}; left out"
+            r.reason = f"same method, M, B, seed and config as {group[0].path}; left out"
 
 
 # --------------------------------------------------------------------------- discovery
@@ -264,8 +313,29 @@ def _read_run(run_dir: Path, base: Path) -> RunRecord:
                        profile=str(profile) if profile is not None else "",
                        t_max_steps=(int(round(float(t_max_s) / float(dt_s)))
                                     if t_max_s is not None and dt_s is not None else None))
+    record.config = _resolved_config(run_dir, cfg)
+    prov = run_dir / "provenance.json"
+    if prov.is_file():
+        try:
+            record.provenance = dict(json.loads(prov.read_text()))
+        except (OSError, ValueError):
+            pass
     _read_tables(record)
     return record
+
+
+def _resolved_config(run_dir: Path, cfg) -> dict:
+    """The flattened resolved config: ``run_config.yaml`` (the runner writes it resolved), else
+    ``.hydra/config.yaml`` resolved here (unresolvable interpolations kept as text)."""
+    from omegaconf import OmegaConf
+
+    path = run_dir / "run_config.yaml"
+    try:
+        if path.is_file():
+            return flatten_config(OmegaConf.to_container(OmegaConf.load(path), resolve=False))
+        return flatten_config(OmegaConf.to_container(cfg, resolve=True))
+    except Exception:  # noqa: BLE001 - an interpolation we cannot resolve outside the app
+        return flatten_config(OmegaConf.to_container(cfg, resolve=False))
 
 
 def _job_status(run_dir: Path) -> Tuple[Optional[str], str]:
