@@ -120,11 +120,13 @@ def provenance(runs: Sequence[RunRecord], set_info: Optional[dict] = None) -> Di
     }
 
 
-def provenance_lines(runs: Sequence[RunRecord], set_info: Optional[dict] = None) -> List[str]:
-    """Two footer lines: commit and date; command, budget and seeds."""
+def provenance_lines(runs: Sequence[RunRecord], set_info: Optional[dict] = None, width: int = 150) -> List[str]:
+    """Footer lines: commit, date and seeds; the budget; the command (wrapped at ``width``)."""
+    import textwrap
+
     p = provenance(runs, set_info)
-    return [f"commit {p['commit']}; runs finished {p['date']}; seeds {p['seeds']}",
-            f"command: {p['command']}; budget: {p['budget']}"]
+    return [f"commit {p['commit']}; runs finished {p['date']}; seeds {p['seeds']}", f"budget: {p['budget']}",
+            *textwrap.wrap(f"command: {p['command']}", width, subsequent_indent="    ")]
 
 
 def provenance_header(runs: Sequence[RunRecord], set_info: Optional[dict] = None) -> str:

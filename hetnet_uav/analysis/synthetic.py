@@ -46,13 +46,17 @@ def episode_table(metrics: Mapping[str, Sequence[float]], *, method: str, seed: 
 def write_run(run_dir: Path | str, *, method: str, num_uavs: int, num_tbs: int, seed: int,
               episodes: Optional[pd.DataFrame] = None, eval: Optional[pd.DataFrame] = None,
               status: Optional[str] = "completed", error: str = "", overrides: Optional[Sequence[str]] = None,
-              dt_s: float = 0.05, method_extra: Optional[Mapping] = None, train: Optional[Mapping] = None) -> Path:
+              dt_s: float = 0.05, method_extra: Optional[Mapping] = None, train: Optional[Mapping] = None,
+              config_extra: Optional[Mapping] = None) -> Path:
     """Write one run directory; ``eval=None`` leaves eval.csv out (an unfinished job).
-    ``method_extra`` / ``train``: more ``method.*`` / ``train.*`` keys of the saved config."""
+    ``method_extra`` / ``train``: more ``method.*`` / ``train.*`` keys of the saved config;
+    ``config_extra``: more top-level groups, e.g. ``{"radio": {"cross_tier_interference": True}}``."""
     run_dir = Path(run_dir)
     (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
     cfg = {"method": {"name": method, **dict(method_extra or {})}, "scenario": {"num_uavs": num_uavs, "num_tbs": num_tbs},
            "physics": {"dt_s": dt_s}, "seed": seed, **({"train": dict(train)} if train else {})}
+    for group, values in dict(config_extra or {}).items():
+        cfg[group] = {**cfg.get(group, {}), **dict(values)} if isinstance(values, Mapping) else values
     (run_dir / ".hydra" / "config.yaml").write_text(yaml.safe_dump(cfg))
     if overrides is None:
         overrides = [f"method={method}", f"scenario.num_uavs={num_uavs}", f"scenario.num_tbs={num_tbs}", f"seed={seed}"]

@@ -31,6 +31,7 @@ COMMANDS = {
     "figures": "regenerate the paper's Fig. 3a-d and summary tables from run directories",
     "bench": "benchmarks: uav-hier bench {sim,radio,env,train,llm,references,learn} [--json]",
     "render": "3D plot / GIF of a run's evaluation episode: uav-hier render run_dir=DIR",
+    "reproduce": "the paper's Fig. 3a-d, resumable: uav-hier reproduce {smoke,quick,paper} [--launcher ray]",
 }
 
 USAGE = "usage: uav-hier <command> [options | hydra overrides...]\n\ncommands:\n" + "\n".join(
@@ -492,6 +493,10 @@ def main(argv: List[str] | None = None) -> int:
         return _cmd_hydra(command, rest)
     if command == "figures":
         return _cmd_figures(rest)
+    if command == "reproduce":  # plain argparse (experiment/reproduce.py)
+        from hetnet_uav.experiment.reproduce import main as reproduce
+
+        return reproduce(rest)
     return _cmd_bench(rest)
 
 
