@@ -314,6 +314,10 @@ def _read_run(run_dir: Path, base: Path) -> RunRecord:
                        t_max_steps=(int(round(float(t_max_s) / float(dt_s)))
                                     if t_max_s is not None and dt_s is not None else None))
     record.config = _resolved_config(run_dir, cfg)
+    # a resume that extended the budget rewrites run_config.yaml, not .hydra/config.yaml
+    if record.budget_uav_steps is not None and record.config.get("train.total_uav_steps") is not None:
+        record.budget_uav_steps = int(record.config["train.total_uav_steps"])
+        record.profile = str(record.config.get("train.profile", record.profile))
     prov = run_dir / "provenance.json"
     if prov.is_file():
         try:

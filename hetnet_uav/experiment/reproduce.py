@@ -169,6 +169,21 @@ def _now() -> str:
 
 
 # --------------------------------------------------------------------------- one job
+def _interrupt(procs: Sequence[subprocess.Popen], grace_s: float = 60.0) -> None:
+    """SIGINT to each running job (the runner checkpoints and writes job_status.json), then
+    SIGKILL to those still running after ``grace_s``: no job outlives the driver."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    t0 = time.monotonic()
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.1, grace_s - (time.monotonic() - t0)))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
 @dataclass
 class Outcome:
     key: str
@@ -230,6 +245,9 @@ class Driver:
                 self._procs[job.key] = proc
             try:
                 return proc.wait()
+            except BaseException:  # Ctrl-C / SIGTERM while this thread waits (always so with --n-jobs 1)
+                _interrupt([proc])
+                raise
             finally:
                 with self._lock:
                     self._procs.pop(job.key, None)
@@ -239,15 +257,7 @@ class Driver:
         with self._lock:
             self._stopping = True
             procs = list(self._procs.values())
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        t0 = time.monotonic()
-        for p in procs:
-            try:
-                p.wait(timeout=max(0.1, grace_s - (time.monotonic() - t0)))
-            except subprocess.TimeoutExpired:
-                p.kill()
+        _interrupt(procs, grace_s)
 
     def run_job(self, job: Job) -> Outcome:
         """Skip, export, resume or (re)start one job, then export it."""
