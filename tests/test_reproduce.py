@@ -47,7 +47,7 @@ def test_per_method_budget():
     (["smoke", "--only", "fig9"], "--only fig9: unknown figure; allowed: fig3a"),
     (["smoke", "--methods", "dqn"], "--methods dqn: unknown method"),
     (["smoke", "--budget", "envelope=huge"], "allowed train profiles: smoke, quick, paper"),
-    (["smoke", "--launcher", "k8s"], "--launcher 'k8s': allowed: local, ray, slurm"),
+    (["smoke", "--launcher", "k8s"], "--launcher 'k8s': allowed: local, ray, slurm, hydra-local"),
     (["smoke", "--seeds", "a"], "--seeds 'a': expected comma-separated integers"),
     (["smoke", "--n-jobs", "0"], "--n-jobs 0: must be >= 1"),
 ])
@@ -130,3 +130,22 @@ def test_smoke_end_to_end_with_an_interruption(tmp_path):
     # the whole set is small: a few kB per entry
     size = sum(p.stat().st_size for p in (res / "runs").rglob("*") if p.is_file())
     assert size < 12 * 40_000
+
+
+def test_cluster_path_one_job_multirun_through_a_hydra_launcher(tmp_path):
+    """The Ray / SLURM path (``uav-hier train -m hydra/launcher=...``, one job per call), run with
+    Hydra's local launcher: the job lands in <out>/runs/<key> like a local one and is exported."""
+    profile = rp.Profile("t", "smoke", (0,), (4,), (5,))
+    jobs, _ = rp.plan(profile, ["random"], ["fig3d"], extra=["train.eval_duration_s=2.0"])
+    job = next(j for j in jobs if j.num_uavs == 5)
+    driver = rp.Driver(tmp_path / "w", tmp_path / "r", launcher="hydra-local", commit="c0")
+    argv = driver._train_argv(job, resume=False, overwrite=False)
+    assert argv[:3] == ["train", "-m", "hydra/launcher=local"]
+    assert f"hydra.sweep.subdir={job.key}" in argv
+    ray = rp.Driver(tmp_path / "w", tmp_path / "r", launcher="ray")._train_argv(job, resume=True, overwrite=False)
+    assert "hydra/launcher=ray_cluster" in ray and ray[-1] == "resume=true"
+    out = driver.run_job(job)
+    assert out.action == "fresh", out.detail
+    meta = read_entry_meta(driver.entry_dir(job))
+    assert meta["method"] == "random" and meta["num_uavs"] == 5 and meta["eval_rows"] > 0
+    assert (driver.run_dir(job) / ".hydra" / "config.yaml").is_file()

@@ -41,7 +41,9 @@ from typing import Dict, List, Optional, Sequence, Tuple
 LEARNED_METHODS = ("ddqn", "hier_llm", "edge_only", "haps_only", "envelope")
 REFERENCE_METHODS = ("scripted", "scripted_naive", "random", "hover_best_node")
 ALL_METHODS = LEARNED_METHODS + REFERENCE_METHODS
-LAUNCHERS = {"local": None, "ray": "ray_cluster", "slurm": "slurm"}
+#: ``--launcher`` -> Hydra launcher config of the one-job multiruns (``local``: the driver's own joblib
+#: threads; ``hydra-local``: the Ray / SLURM code path on this machine, to try a cluster setup)
+LAUNCHERS = {"local": None, "ray": "ray_cluster", "slurm": "slurm", "hydra-local": "local"}
 #: Fig. 3c's regime in the paper (docs/modeling/radio.md); the radio default is the other one.
 PAPER_FIG3C_CROSS_TIER = True
 
