@@ -10,7 +10,7 @@
 #
 # Resumable: run the same command again after an interruption (or on another machine with
 # results/ copied over): finished jobs are skipped, unfinished ones resumed, the figures redrawn.
-# Run directories go to reproduction/<profile>/runs/ (--out), the results set to
+# Run directories go to outputs/reproduce/<profile>/runs/ (--out), the results set to
 # results/<profile>/ (--results), the figures to results/<profile>/figures/.
 #
 # Environment: UAV_HIER (the command, default `uav-hier`; e.g. "python -m hetnet_uav").

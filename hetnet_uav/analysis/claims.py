@@ -252,6 +252,14 @@ def claims_table_markdown(claims: Sequence[Claim]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def readme_claims_table(results_dir) -> str:
+    """The README's claims table for a results set (or run directories):
+    ``python -c "from hetnet_uav.analysis.claims import readme_claims_table as t; print(t('results/quick'))"``."""
+    from .loading import load_runs
+
+    return claims_table_markdown(paper_claims(load_runs(results_dir)))
+
+
 def claims_markdown(runs: Sequence[RunRecord] | RunSet, header: str = "", num_uavs: int = 20,
                     num_tbs: int = 4) -> str:
     """``docs/figures/claims.md``: provenance, the verdicts with their numbers, the ablations."""
@@ -269,5 +277,5 @@ def claims_markdown(runs: Sequence[RunRecord] | RunSet, header: str = "", num_ua
     return "\n".join(lines)
 
 
-__all__ = ["Claim", "paper_claims", "claims_markdown", "claims_table_markdown", "ablation_table", "compare",
+__all__ = ["Claim", "paper_claims", "claims_markdown", "claims_table_markdown", "readme_claims_table", "ablation_table", "compare",
            "is_reference"]

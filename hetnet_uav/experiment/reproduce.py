@@ -7,6 +7,9 @@ finished run into the compact results set ``<results>/runs/<key>/``
 (:func:`hetnet_uav.analysis.results.export_run`), and draws every figure and summary from the
 results set alone (``uav-hier figures <results>``).
 
+Run directories go to ``outputs/reproduce/<profile>/runs/`` (``--out``; not committed), the results
+set to ``results/<profile>/`` (``--results``), the figures to ``results/<profile>/figures/``.
+
 - Fig. 3a/3b: M = 20, B = 4. Fig. 3c: B = 0 … 8 at M = 20, in the paper's regime (tiers on one
   carrier, ``radio.cross_tier_interference=true``) and with separate carriers (the radio
   default). Fig. 3d: M = 5 … 30 at B = 4. The M = 20, B = 4 separate-carrier setting is shared
@@ -68,8 +71,9 @@ class Profile:
 
 
 PROFILES = {
-    # seconds per job: tests and CI (train=smoke: 2,000 UAV transitions, a 5 s evaluation)
-    "smoke": Profile("smoke", "smoke", (0,), (0, 4), (5, 20)),
+    # seconds per job: tests and CI (train=smoke: 2,000 UAV transitions, a 5 s evaluation; 2 s
+    # flights so that training flights end and every figure has a curve)
+    "smoke": Profile("smoke", "smoke", (0,), (0, 4), (5, 20), ("scenario.t_max_s=2.0",)),
     "quick": Profile("quick", "quick", (0, 1, 2), tuple(range(9)), (5, 10, 15, 20, 25, 30)),
     "paper": Profile("paper", "paper", (0, 1, 2), tuple(range(9)), (5, 10, 15, 20, 25, 30)),
 }
@@ -363,7 +367,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="uav-hier reproduce", description="the paper's Fig. 3a-d from one command "
                                 "(resumable: re-run it to continue; docs/reproduce.md)")
     p.add_argument("profile", help=f"budget and grid: {', '.join(PROFILES)}")
-    p.add_argument("--out", default=None, help="work directory of the run directories (default reproduction/<profile>)")
+    p.add_argument("--out", default=None,
+                   help="work directory of the run directories (default outputs/reproduce/<profile>)")
     p.add_argument("--results", default=None, help="the results set (default results/<profile>)")
     p.add_argument("--launcher", default="local", help="local (joblib), ray or slurm (Hydra launchers)")
     p.add_argument("--n-jobs", type=int, default=None, help="jobs at a time (default: cores; ray/slurm: 64)")
@@ -422,7 +427,7 @@ def main(argv: Optional[Sequence[str]] = None, log=print) -> int:
     except ReproduceError as exc:
         print(f"uav-hier reproduce: {exc}", file=sys.stderr)
         return 2
-    work = Path(args.out or f"reproduction/{profile.name}").expanduser().absolute()
+    work = Path(args.out or f"outputs/reproduce/{profile.name}").expanduser().absolute()
     results = Path(args.results or f"results/{profile.name}").expanduser().absolute()
     n_jobs = args.n_jobs or (os.cpu_count() or 1 if args.launcher == "local" else 64)
     command = "uav-hier reproduce " + shlex.join(list(sys.argv[1:] if argv is None else argv))
