@@ -34,10 +34,19 @@ def mw(dbm):
 
 
 def _net(num_uavs, num_tbs, cross_tier):
-    cfg = OmegaConf.merge(compose(), OmegaConf.from_dotlist([
-        f"scenario.num_uavs={num_uavs}", f"scenario.num_tbs={num_tbs}", "radio.channel.fading=false",
-        "radio.channel.los_model=always_los", "radio.interference_from=all",
-        f"radio.cross_tier_interference={str(cross_tier).lower()}"]))
+    cfg = OmegaConf.merge(
+        compose(),
+        OmegaConf.from_dotlist(
+            [
+                f"scenario.num_uavs={num_uavs}",
+                f"scenario.num_tbs={num_tbs}",
+                "radio.channel.fading=false",
+                "radio.channel.los_model=always_los",
+                "radio.interference_from=all",
+                f"radio.cross_tier_interference={str(cross_tier).lower()}",
+            ]
+        ),
+    )
     validate_config(cfg)
     return ITNTN(cfg.radio, cfg.scenario, cfg.physics.dt_s, seed=0)
 
@@ -57,7 +66,9 @@ def _hand_budget():
 def test_link_budget_above_a_tbs_matches_the_code():
     uav, rx = _hand_budget()
     # TBS-1 right below: side-lobe floor -22 dBi, 95 m of free space at 2.1 GHz
-    assert rx[0] == pytest.approx(40.0 - 22.0 - fspl(95.0, 2.1e9)) and rx[0] == pytest.approx(-60.45, abs=0.01)
+    assert rx[0] == pytest.approx(40.0 - 22.0 - fspl(95.0, 2.1e9)) and rx[0] == pytest.approx(
+        -60.45, abs=0.01
+    )
     assert rx[4] == pytest.approx(-54.44, abs=0.01)  # the HAPS: 6 dB stronger than the TBS right below
     assert tbs_gain(-math.degrees(math.atan2(95, 500 * math.sqrt(2)))) == pytest.approx(-14.36, abs=0.01)
     for cross_tier in (True, False):

@@ -17,26 +17,64 @@ from hetnet_uav.analysis.synthetic import episode_table, write_run
 
 
 def _episodes(values, global_step, method="ddqn", seed=0, m=20, b=4):
-    t = episode_table({"transport_reward": values, "survival_steps": np.full(len(values), 40.0)},
-                      method=method, seed=seed, num_uavs=m, num_tbs=b, phase="train")
+    t = episode_table(
+        {"transport_reward": values, "survival_steps": np.full(len(values), 40.0)},
+        method=method,
+        seed=seed,
+        num_uavs=m,
+        num_tbs=b,
+        phase="train",
+    )
     t["global_step"] = global_step
     return t
 
 
 def _eval(value, n=4, method="ddqn", seed=0, m=20, b=4, comm=5.0, ho=0.01, survival=1100.0):
-    return episode_table({"transport_reward": np.full(n, value), "comm_reward": np.full(n, comm),
-                          "ho_prob": np.full(n, ho), "survival_steps": np.full(n, survival)},
-                         method=method, seed=seed, num_uavs=m, num_tbs=b, phase="eval")
+    return episode_table(
+        {
+            "transport_reward": np.full(n, value),
+            "comm_reward": np.full(n, comm),
+            "ho_prob": np.full(n, ho),
+            "survival_steps": np.full(n, survival),
+        },
+        method=method,
+        seed=seed,
+        num_uavs=m,
+        num_tbs=b,
+        phase="eval",
+    )
 
 
-def _run(tmp_path, name, method="ddqn", m=20, b=4, seed=0, xt=False, value=1.0, budget=2000, dt_s=0.05,
-         episodes=None, **eval_kw):
+def _run(
+    tmp_path,
+    name,
+    method="ddqn",
+    m=20,
+    b=4,
+    seed=0,
+    xt=False,
+    value=1.0,
+    budget=2000,
+    dt_s=0.05,
+    episodes=None,
+    **eval_kw,
+):
     cfg = {"radio": {"cross_tier_interference": xt}, "scenario": {"t_max_s": 60.0}}
     reference = method in ("random", "scripted", "hover_best_node")
     train = {"total_uav_steps": budget, "profile": "smoke"}
-    return write_run(tmp_path / name, method=method, num_uavs=m, num_tbs=b, seed=seed,
-                     episodes=episodes, eval=_eval(value, method=method, seed=seed, m=m, b=b, **eval_kw),
-                     dt_s=dt_s, train=train, method_extra={"reference": reference}, config_extra=cfg)
+    return write_run(
+        tmp_path / name,
+        method=method,
+        num_uavs=m,
+        num_tbs=b,
+        seed=seed,
+        episodes=episodes,
+        eval=_eval(value, method=method, seed=seed, m=m, b=b, **eval_kw),
+        dt_s=dt_s,
+        train=train,
+        method_extra={"reference": reference},
+        config_extra=cfg,
+    )
 
 
 def test_learning_curve_bins_by_training_progress():
@@ -54,8 +92,9 @@ def test_export_run_writes_a_compact_entry_that_loads_like_the_run(tmp_path):
     # budget 2000 UAV transitions at M = 20: 100 vector steps; 50 bins of 2 vector steps each
     ep = _episodes(np.arange(10, dtype=float), np.arange(10) * 10 + 5)
     rd = _run(tmp_path, "run", value=2.5, episodes=ep)
-    (rd / "provenance.json").write_text(json.dumps({"commit": "abc123", "overrides": ["method=ddqn"],
-                                                    "finished": "2026-12-24T01:00:00Z"}))
+    (rd / "provenance.json").write_text(
+        json.dumps({"commit": "abc123", "overrides": ["method=ddqn"], "finished": "2026-12-24T01:00:00Z"})
+    )
     entry = results.export_run(rd, tmp_path / "set" / "runs" / "ddqn_k", key="ddqn_k")
     assert sorted(p.name for p in entry.iterdir()) == sorted(results.ENTRY_FILES)
     meta = json.loads((entry / "meta.json").read_text())
@@ -67,7 +106,9 @@ def test_export_run_writes_a_compact_entry_that_loads_like_the_run(tmp_path):
     ev = pd.read_csv(entry / "eval.csv")
     assert list(ev.columns) == [c for c in results.EVAL_COLUMNS if c in ev.columns]
     assert "final_dist_m" not in ev.columns and ev["transport_reward"].tolist() == [2.5] * 4
-    results.write_set(tmp_path / "set", {"name": "set", "command": "uav-hier reproduce smoke", "jobs": ["ddqn_k", "x"]})
+    results.write_set(
+        tmp_path / "set", {"name": "set", "command": "uav-hier reproduce smoke", "jobs": ["ddqn_k", "x"]}
+    )
     rs = load_runs(tmp_path / "set")
     (rec,) = rs.complete
     assert rec.method == "ddqn" and rec.cross_tier is False and rec.provenance["commit"] == "abc123"
@@ -125,9 +166,16 @@ def test_a_figure_refuses_to_mix_configs(tmp_path):
 def test_provenance_in_summary_header_and_figure_footer(tmp_path):
     for seed in (0, 1):
         rd = _run(tmp_path / "set" / "src", f"r{seed}", seed=seed, value=1.0 + seed)
-        (rd / "provenance.json").write_text(json.dumps({
-            "commit": "0123456789abcdef", "set_command": "uav-hier reproduce quick",
-            "finished": f"2026-12-2{seed + 1}T10:00:00Z", "overrides": []}))
+        (rd / "provenance.json").write_text(
+            json.dumps(
+                {
+                    "commit": "0123456789abcdef",
+                    "set_command": "uav-hier reproduce quick",
+                    "finished": f"2026-12-2{seed + 1}T10:00:00Z",
+                    "overrides": [],
+                }
+            )
+        )
         results.export_run(rd, tmp_path / "set" / "runs" / f"r{seed}")
     results.write_set(tmp_path / "set", {"name": "set", "command": "uav-hier reproduce quick", "jobs": []})
     import shutil
@@ -147,8 +195,14 @@ def test_provenance_in_summary_header_and_figure_footer(tmp_path):
 def test_last_third_change_recovers_a_known_slope():
     # bins rising by 0.3 per unit progress: the change across the last third is 0.1; a flat curve gives 0
     progress = (np.arange(30) + 0.5) / 30
-    bins = pd.DataFrame({"bin": np.arange(30), "progress": progress, "count": 5,
-                         "transport_reward_mean": 2.0 + 0.3 * progress})
+    bins = pd.DataFrame(
+        {
+            "bin": np.arange(30),
+            "progress": progress,
+            "count": 5,
+            "transport_reward_mean": 2.0 + 0.3 * progress,
+        }
+    )
     change, half, level, k = convergence.last_third_change(bins, "transport_reward")
     assert k == 10 and change == pytest.approx(0.1) and half == pytest.approx(0.0, abs=1e-9)
     assert level == pytest.approx(2.0 + 0.3 * progress[20:].mean())
@@ -166,7 +220,9 @@ def test_convergence_flags_a_curve_still_rising(tmp_path):
     for s in (0, 1, 2):
         _curve_run(tmp_path / "rising", f"r{s}", s, slope=6.0)  # +2 over the last third, 18 % of the level
         _curve_run(tmp_path / "flat", f"r{s}", s, slope=0.0)
-    rising = convergence.convergence_table(load_runs(tmp_path / "rising").complete, metrics=("transport_reward",))
+    rising = convergence.convergence_table(
+        load_runs(tmp_path / "rising").complete, metrics=("transport_reward",)
+    )
     flat = convergence.convergence_table(load_runs(tmp_path / "flat").complete, metrics=("transport_reward",))
     assert rising["change"].iloc[0] == pytest.approx(2.0, abs=0.05) and not rising["flat"].iloc[0]
     assert rising["verdict"].iloc[0] == "not flat: still rising"
@@ -178,12 +234,22 @@ def test_claim_verdicts_from_intervals(tmp_path):
     # hier_llm 10 +- small, ddqn 5 +- small: separable -> reproduced; edge_only overlaps hier_llm
     for s in (0, 1, 2):
         _run(tmp_path, f"h{s}", method="hier_llm", seed=s, value=10.0 + 0.1 * s, survival=1150.0, ho=0.001)
-        _run(tmp_path, f"d{s}", method="ddqn", seed=s, value=5.0 + 0.1 * s, survival=300.0 + s, ho=0.01 + 0.001 * s)
+        _run(
+            tmp_path,
+            f"d{s}",
+            method="ddqn",
+            seed=s,
+            value=5.0 + 0.1 * s,
+            survival=300.0 + s,
+            ho=0.01 + 0.001 * s,
+        )
         _run(tmp_path, f"e{s}", method="edge_only", seed=s, value=9.0 + s, ho=0.002 + 0.001 * s)
         _run(tmp_path, f"a{s}", method="haps_only", seed=s, value=12.0 + 0.1 * s, ho=0.005)
     got = {c.claim: c for c in claims.paper_claims(load_runs(tmp_path))}
     assert got["hier_llm above edge_only in transport reward (M = 20, B = 4)"].verdict == claims.NOT_SEPARABLE
-    assert got["hier_llm above haps_only in transport reward (M = 20, B = 4)"].verdict == claims.NOT_REPRODUCED
+    assert (
+        got["hier_llm above haps_only in transport reward (M = 20, B = 4)"].verdict == claims.NOT_REPRODUCED
+    )
     assert got["hier_llm ends with the highest transport reward"].verdict == claims.NOT_REPRODUCED
     assert got["DDQN crashes earlier than hier_llm (shorter survival)"].verdict == claims.REPRODUCED
     near = next(c for k, c in got.items() if k.startswith("hier_llm survives near T_max"))

@@ -35,22 +35,30 @@ def test_plan_trains_the_shared_setting_once_and_keys_the_regime():
 
 
 def test_per_method_budget():
-    jobs, _ = rp.plan(rp.PROFILES["quick"], methods=("ddqn", "envelope"), only=["fig3a"],
-                      method_train={"envelope": "paper"}, method_extra={"envelope": ["learner.batch_size=64"]})
+    jobs, _ = rp.plan(
+        rp.PROFILES["quick"],
+        methods=("ddqn", "envelope"),
+        only=["fig3a"],
+        method_train={"envelope": "paper"},
+        method_extra={"envelope": ["learner.batch_size=64"]},
+    )
     by = {j.method: j.overrides for j in jobs}
     assert "train=paper" in by["envelope"] and "learner.batch_size=64" in by["envelope"]
     assert "train=quick" in by["ddqn"] and "learner.batch_size=64" not in by["ddqn"]
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["nope"], "profile 'nope': allowed: smoke, quick, paper"),
-    (["smoke", "--only", "fig9"], "--only fig9: unknown figure; allowed: fig3a"),
-    (["smoke", "--methods", "dqn"], "--methods dqn: unknown method"),
-    (["smoke", "--budget", "envelope=huge"], "allowed train profiles: smoke, quick, paper"),
-    (["smoke", "--launcher", "k8s"], "--launcher 'k8s': allowed: local, ray, slurm, hydra-local"),
-    (["smoke", "--seeds", "a"], "--seeds 'a': expected comma-separated integers"),
-    (["smoke", "--n-jobs", "0"], "--n-jobs 0: must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["nope"], "profile 'nope': allowed: smoke, quick, paper"),
+        (["smoke", "--only", "fig9"], "--only fig9: unknown figure; allowed: fig3a"),
+        (["smoke", "--methods", "dqn"], "--methods dqn: unknown method"),
+        (["smoke", "--budget", "envelope=huge"], "allowed train profiles: smoke, quick, paper"),
+        (["smoke", "--launcher", "k8s"], "--launcher 'k8s': allowed: local, ray, slurm, hydra-local"),
+        (["smoke", "--seeds", "a"], "--seeds 'a': expected comma-separated integers"),
+        (["smoke", "--n-jobs", "0"], "--n-jobs 0: must be >= 1"),
+    ],
+)
 def test_bad_arguments_one_line(argv, words, capsys, tmp_path):
     assert rp.main([*argv, "--out", str(tmp_path / "w"), "--results", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip()
@@ -60,11 +68,15 @@ def test_bad_arguments_one_line(argv, words, capsys, tmp_path):
 def test_a_stale_entry_is_resumed_with_the_larger_budget(tmp_path):
     """An entry made with a smaller budget is not finished: its run resumes from its checkpoint."""
     profile = rp.Profile("t", "smoke", (0,), (4,), (5,))
-    small, _ = rp.plan(profile, ["ddqn"], ["fig3d"], extra=["scenario.num_uavs=5", "train.total_uav_steps=500"])
+    small, _ = rp.plan(
+        profile, ["ddqn"], ["fig3d"], extra=["scenario.num_uavs=5", "train.total_uav_steps=500"]
+    )
     driver = rp.Driver(tmp_path / "w", tmp_path / "r", commit="c0")
     jobs_small = [j for j in small if j.num_uavs == 5]
     assert driver.run_job(jobs_small[0]).action == "fresh"
-    big, _ = rp.plan(profile, ["ddqn"], ["fig3d"], extra=["scenario.num_uavs=5", "train.total_uav_steps=1000"])
+    big, _ = rp.plan(
+        profile, ["ddqn"], ["fig3d"], extra=["scenario.num_uavs=5", "train.total_uav_steps=1000"]
+    )
     job = next(j for j in big if j.num_uavs == 5)
     assert job.key == jobs_small[0].key and not driver.finished(job)
     out = driver.run_job(job)
@@ -88,11 +100,31 @@ def _entries(results: Path) -> dict:
 def test_smoke_end_to_end_with_an_interruption(tmp_path):
     work, res = tmp_path / "work", tmp_path / "results"
     # 2 learned methods + 1 reference, 1 seed, B in {0, 4}, M in {5, 20}; 2 s flights so training episodes end
-    argv = [sys.executable, "-m", "hetnet_uav", "reproduce", "smoke", "--methods", "ddqn,hier_llm,random",
-            "--only", "fig3a,fig3c,fig3d", "--n-jobs", "1", "--out", str(work), "--results", str(res),
-            "--set", "scenario.t_max_s=2.0", "--set", "train.eval_duration_s=4.0"]
+    argv = [
+        sys.executable,
+        "-m",
+        "hetnet_uav",
+        "reproduce",
+        "smoke",
+        "--methods",
+        "ddqn,hier_llm,random",
+        "--only",
+        "fig3a,fig3c,fig3d",
+        "--n-jobs",
+        "1",
+        "--out",
+        str(work),
+        "--results",
+        str(res),
+        "--set",
+        "scenario.t_max_s=2.0",
+        "--set",
+        "train.eval_duration_s=4.0",
+    ]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(argv, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        argv, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
     deadline = time.monotonic() + 300
     while len(_entries(res)) < 3 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -110,8 +142,15 @@ def test_smoke_end_to_end_with_an_interruption(tmp_path):
     assert len(after) == 12
     assert {k: after[k] for k in before} == before  # finished jobs were not run again
     figs = res / "figures"
-    for name in ("fig3a_transport_reward.png", "fig3b_survival.png", "fig3c_comm_reward_vs_tbs.png",
-                 "fig3d_ho_prob_vs_uavs.png", "summary.md", "claims.md", "convergence.csv"):
+    for name in (
+        "fig3a_transport_reward.png",
+        "fig3b_survival.png",
+        "fig3c_comm_reward_vs_tbs.png",
+        "fig3d_ho_prob_vs_uavs.png",
+        "summary.md",
+        "claims.md",
+        "convergence.csv",
+    ):
         assert (figs / name).is_file(), name
     summary = (figs / "summary.md").read_text()
     assert "uav-hier reproduce smoke --methods ddqn,hier_llm,random" in summary and "- commit: `" in summary
@@ -122,11 +161,19 @@ def test_smoke_end_to_end_with_an_interruption(tmp_path):
     import shutil
 
     shutil.rmtree(work)
-    redraw = subprocess.run([sys.executable, "-m", "hetnet_uav", "figures", str(res), "--out", str(tmp_path / "f2")],
-                            cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    redraw = subprocess.run(
+        [sys.executable, "-m", "hetnet_uav", "figures", str(res), "--out", str(tmp_path / "f2")],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert redraw.returncode == 0, redraw.stderr
     assert (tmp_path / "f2" / "fig3a_transport_reward.png").is_file()
-    assert (tmp_path / "f2" / "summary.md").read_text().split("## Converged")[0] == summary.split("## Converged")[0]
+    assert (tmp_path / "f2" / "summary.md").read_text().split("## Converged")[0] == summary.split(
+        "## Converged"
+    )[0]
     # the whole set is small: a few kB per entry
     size = sum(p.stat().st_size for p in (res / "runs").rglob("*") if p.is_file())
     assert size < 12 * 40_000
@@ -142,7 +189,9 @@ def test_cluster_path_one_job_multirun_through_a_hydra_launcher(tmp_path):
     argv = driver._train_argv(job, resume=False, overwrite=False)
     assert argv[:3] == ["train", "-m", "hydra/launcher=local"]
     assert f"hydra.sweep.subdir={job.key}" in argv
-    ray = rp.Driver(tmp_path / "w", tmp_path / "r", launcher="ray")._train_argv(job, resume=True, overwrite=False)
+    ray = rp.Driver(tmp_path / "w", tmp_path / "r", launcher="ray")._train_argv(
+        job, resume=True, overwrite=False
+    )
     assert "hydra/launcher=ray_cluster" in ray and ray[-1] == "resume=true"
     out = driver.run_job(job)
     assert out.action == "fresh", out.detail

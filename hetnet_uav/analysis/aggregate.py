@@ -193,7 +193,8 @@ def summary_markdown(table: pd.DataFrame, problems: Sequence[str] = (), not_draw
     then the missing / failed jobs, the figures not drawn and why, and notes on the figures."""
     metrics = [m for m in SUMMARY_METRICS if f"{m}_mean" in table.columns]
     regime = "cross_tier" in table.columns
-    header = ["method", "M", "B"] + (["cross-tier"] if regime else []) + ["seeds", "budget [UAV transitions]"] + [
+    header = ["method", "M", "B", *(["cross-tier"] if regime else []), "seeds",
+              "budget [UAV transitions]"] + [
         f"{SUMMARY_METRICS[m][0]} [{SUMMARY_METRICS[m][1]}]" for m in metrics]
     lines = ["# Final metrics (evaluation, greedy policy)", "",
              "Mean over seeds ± half-width of the 95 % Student-t confidence interval "
@@ -211,8 +212,9 @@ def summary_markdown(table: pd.DataFrame, problems: Sequence[str] = (), not_draw
         if is_reference(row["method"]) and "(reference)" not in name:
             name += " (reference)"
         b = int(row.get("budget_uav_steps", 0) or 0)
-        cells = [name, str(row["num_uavs"]), str(row["num_tbs"]), *([str(row["cross_tier"])] if regime else []),
-                 seeds, f"{b:,}" if b else "– (no training)"]
+        cells = [name, str(row["num_uavs"]), str(row["num_tbs"])]
+        cells += [str(row["cross_tier"])] if regime else []
+        cells += [seeds, f"{b:,}" if b else "– (no training)"]
         cells += [cell(row[f"{m}_mean"], row[f"{m}_ci95"]) for m in metrics]
         lines.append("| " + " | ".join(cells) + " |")
     if any(is_reference(m) for m in table.get("method", [])):
@@ -250,8 +252,9 @@ def binned_training_curves(runs: Sequence[RunRecord], metric: str) -> pd.DataFra
         mean, half, n = mean_ci_columns(stack)
         budget = float(min(r.budget_uav_steps or 0 for r in group))
         progress = group[0].bins["progress"].to_numpy(dtype=float)[:n_bins]
-        frames.append(pd.DataFrame({"method": method, "episode": progress * budget, "mean": mean, "ci95": half,
-                                    "n_seeds": n, "window": int(round(budget / max(n_bins, 1)))}))
+        width = int(round(budget / max(n_bins, 1)))
+        frames.append(pd.DataFrame({"method": method, "episode": progress * budget, "mean": mean,
+                                    "ci95": half, "n_seeds": n, "window": width}))
     if not frames:
         return pd.DataFrame(columns=["method", "episode", "mean", "ci95", "n_seeds", "window"])
     out = pd.concat(frames, ignore_index=True)

@@ -60,13 +60,14 @@ def last_third_change(bins: pd.DataFrame, metric: str) -> Tuple[float, float, fl
     sxx = float(((x - xm) ** 2).sum())
     slope = float(((x - xm) * (y - y.mean())).sum() / sxx)
     resid = y - (y.mean() + slope * (x - xm))
-    se = math.sqrt(float((resid ** 2).sum()) / (k - 2) / sxx) if k > 2 else math.nan
+    se = math.sqrt(float((resid**2).sum()) / (k - 2) / sxx) if k > 2 else math.nan
     half = t_quantile(0.975, k - 2) * se / 3.0 if k > 2 else math.nan
     return slope / 3.0, half, float(y.mean()), k
 
 
-def convergence_table(runs: Sequence[RunRecord], metrics: Sequence[str] = CONVERGENCE_METRICS,
-                      tolerance: float = FLAT_TOLERANCE) -> pd.DataFrame:
+def convergence_table(
+    runs: Sequence[RunRecord], metrics: Sequence[str] = CONVERGENCE_METRICS, tolerance: float = FLAT_TOLERANCE
+) -> pd.DataFrame:
     """One row per learned method, setting (M, B, cross-tier) and metric.
 
     Columns: ``method, num_uavs, num_tbs, cross_tier, metric, n_seeds, level, change, ci95, flat,
@@ -77,14 +78,28 @@ def convergence_table(runs: Sequence[RunRecord], metrics: Sequence[str] = CONVER
         if not is_reference(r.method) and r.budget_uav_steps is not None:
             groups[(r.method, r.num_uavs, r.num_tbs, r.cross_tier)].append(r)
     rows = []
-    for (method, m, b, xt), group in sorted(groups.items(), key=lambda kv: (method_sort_key(kv[0][0]), kv[0][1:3])):
+    for (method, m, b, xt), group in sorted(
+        groups.items(), key=lambda kv: (method_sort_key(kv[0][0]), kv[0][1:3])
+    ):
         for metric in metrics:
             fits = [last_third_change(run_bins(r), metric) for r in group]
             fits = [f for f in fits if np.isfinite(f[0])]
             if not fits:
-                rows.append({"method": method, "num_uavs": m, "num_tbs": b, "cross_tier": xt, "metric": metric,
-                             "n_seeds": 0, "level": math.nan, "change": math.nan, "ci95": math.nan, "flat": False,
-                             "verdict": f"too few training episodes in the last third (< {MIN_BINS} bins)"})
+                rows.append(
+                    {
+                        "method": method,
+                        "num_uavs": m,
+                        "num_tbs": b,
+                        "cross_tier": xt,
+                        "metric": metric,
+                        "n_seeds": 0,
+                        "level": math.nan,
+                        "change": math.nan,
+                        "ci95": math.nan,
+                        "flat": False,
+                        "verdict": f"too few training episodes in the last third (< {MIN_BINS} bins)",
+                    }
+                )
                 continue
             if len(fits) >= 2:
                 change, half, n = mean_ci([f[0] for f in fits])
@@ -96,30 +111,70 @@ def convergence_table(runs: Sequence[RunRecord], metrics: Sequence[str] = CONVER
             flat = bool(in_ci or small)
             trend = "rising" if change > 0 else "falling"
             verdict = "flat" if flat else f"not flat: still {trend}"
-            rows.append({"method": method, "num_uavs": m, "num_tbs": b, "cross_tier": xt, "metric": metric,
-                         "n_seeds": n, "level": level, "change": change, "ci95": half, "flat": flat,
-                         "verdict": verdict})
-    return pd.DataFrame(rows, columns=["method", "num_uavs", "num_tbs", "cross_tier", "metric", "n_seeds", "level",
-                                       "change", "ci95", "flat", "verdict"])
+            rows.append(
+                {
+                    "method": method,
+                    "num_uavs": m,
+                    "num_tbs": b,
+                    "cross_tier": xt,
+                    "metric": metric,
+                    "n_seeds": n,
+                    "level": level,
+                    "change": change,
+                    "ci95": half,
+                    "flat": flat,
+                    "verdict": verdict,
+                }
+            )
+    return pd.DataFrame(
+        rows,
+        columns=[
+            "method",
+            "num_uavs",
+            "num_tbs",
+            "cross_tier",
+            "metric",
+            "n_seeds",
+            "level",
+            "change",
+            "ci95",
+            "flat",
+            "verdict",
+        ],
+    )
 
 
 def convergence_markdown(table: pd.DataFrame) -> str:
     """The table as a Markdown section (``## Converged budget``)."""
-    lines = ["## Converged budget (learning curve over the last third of training)", "",
-             "Change of the OLS line through the last-third bins of each run's learning curve, across the "
-             f"last third (mean over seeds ± 95 % t half-width; one seed: the OLS interval). Flat: the interval "
-             f"contains 0 or the change is within {100 * FLAT_TOLERANCE:.0f} % of the level.", "",
-             "| method | M | B | cross-tier | metric | seeds | level | change over last third | verdict |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "## Converged budget (learning curve over the last third of training)",
+        "",
+        "Change of the OLS line through the last-third bins of each run's learning curve, across the "
+        f"last third (mean over seeds ± 95 % t half-width; one seed: the OLS interval). Flat: the interval "
+        f"contains 0 or the change is within {100 * FLAT_TOLERANCE:.0f} % of the level.",
+        "",
+        "| method | M | B | cross-tier | metric | seeds | level | change over last third | verdict |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for _, r in table.iterrows():
-        ch = "–" if not np.isfinite(r["change"]) else (
-            f"{r['change']:+.3g} ± {r['ci95']:.2g}" if np.isfinite(r["ci95"]) else f"{r['change']:+.3g}")
+        ch = (
+            "–"
+            if not np.isfinite(r["change"])
+            else (
+                f"{r['change']:+.3g} ± {r['ci95']:.2g}" if np.isfinite(r["ci95"]) else f"{r['change']:+.3g}"
+            )
+        )
         level = f"{r['level']:.4g}" if np.isfinite(r["level"]) else "–"
-        xt = "–" if r["cross_tier"] is None or (isinstance(r["cross_tier"], float) and math.isnan(r["cross_tier"])) \
+        xt = (
+            "–"
+            if r["cross_tier"] is None or (isinstance(r["cross_tier"], float) and math.isnan(r["cross_tier"]))
             else ("on" if r["cross_tier"] else "off")
+        )
         flag = r["verdict"] if r["flat"] else f"**{r['verdict']}**"
-        lines.append(f"| {method_label(r['method'])} | {r['num_uavs']} | {r['num_tbs']} | {xt} | {r['metric']} | "
-                     f"{int(r['n_seeds'])} | {level} | {ch} | {flag} |")
+        lines.append(
+            f"| {method_label(r['method'])} | {r['num_uavs']} | {r['num_tbs']} | {xt} | {r['metric']} | "
+            f"{int(r['n_seeds'])} | {level} | {ch} | {flag} |"
+        )
     not_flat = table[~table["flat"].astype(bool)] if len(table) else table
     lines += ["", f"{len(not_flat)} of {len(table)} curves not flat." if len(table) else "No learned run."]
     return "\n".join(lines) + "\n"

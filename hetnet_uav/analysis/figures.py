@@ -30,8 +30,9 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from .aggregate import (REFERENCE_METHODS, aggregate_final, binned_training_curves, final_values, is_reference,
-                        method_label, method_sort_key, summary_markdown, summary_table, training_curves)
+from .aggregate import (REFERENCE_METHODS, aggregate_final, binned_training_curves, final_values,
+                        is_reference, method_label, method_sort_key, summary_markdown, summary_table,
+                        training_curves)
 from .loading import AnalysisInputError, RunRecord, RunSet, load_runs
 from .regimes import check_not_mixed, provenance_header, provenance_lines, regime_label
 
@@ -178,7 +179,8 @@ def plot_training_curves(curves: pd.DataFrame, ylabel: str, title: str, referenc
                      f"{interval_note(n_seeds)}", fontsize=9)
     else:
         ax.set_xlabel("UAV-episode (index in order of ending)")
-        ax.set_title(f"{title}\nmoving average over {window} UAV-episodes; {interval_note(n_seeds)}", fontsize=9)
+        ax.set_title(f"{title}\nmoving average over {window} UAV-episodes; {interval_note(n_seeds)}",
+                     fontsize=9)
     if y_from_zero:
         top = max(ax.get_ylim()[1], 1e-12) if y_max is None else 1.05 * y_max
         ax.set_ylim(bottom=0.0, top=top)
@@ -347,7 +349,8 @@ def _sweep_notes(runs: Sequence[RunRecord], fixed: str, fixed_value: int, x: str
 
 def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, reference_uavs: int = 20,
                  reference_tbs: int = 4, notes: Optional[Dict[str, List[str]]] = None, m_scale: str = "auto",
-                 ho_scale: str = "auto", set_info: Optional[dict] = None) -> Tuple[Dict[str, Figure], Dict[str, str]]:
+                 ho_scale: str = "auto",
+                 set_info: Optional[dict] = None) -> Tuple[Dict[str, Figure], Dict[str, str]]:
     """Draw Fig. 3a-d from the complete runs of ``runset``.
 
     Args:
@@ -409,18 +412,19 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
         fig_notes = [budget_note(curve_runs)]
         other = [r for r in runs if r not in curve_runs]
         if other:
-            fig_notes.append(f"drawn at M = {m}, B = {b}, {_regime_words(curve_runs)}; left out {len(other)} runs "
-                             "at other settings or regimes")
+            fig_notes.append(f"drawn at M = {m}, B = {b}, {_regime_words(curve_runs)}; left out "
+                             f"{len(other)} runs at other settings or regimes")
         notes[name] = fig_notes
         t_max = _t_max_steps(curve_runs) if metric == "survival_steps" else None
         figures[name] = plot_training_curves(curves, ylabel, title, references=ref_agg, y_from_zero=from_zero,
-                                             notes=fig_notes + provenance_lines(curve_runs, set_info), y_max=t_max,
-                                             binned=binned)
+                                             notes=fig_notes + provenance_lines(curve_runs, set_info),
+                                             y_max=t_max, binned=binned)
 
     m_c = _pick_value([r.num_uavs for r in runs], reference_uavs)
     at_m = [r for r in runs if r.num_uavs == m_c]
     regimes_c = sorted({r.cross_tier for r in at_m if r.cross_tier is not None})
-    panels = [("fig3c_comm_reward_vs_tbs", _in_regime(at_m, FIG3C_CROSS_TIER) if len(regimes_c) > 1 else at_m)]
+    main_c = _in_regime(at_m, FIG3C_CROSS_TIER) if len(regimes_c) > 1 else at_m
+    panels = [("fig3c_comm_reward_vs_tbs", main_c)]
     if len(regimes_c) > 1:
         panels.append((FIG3C_OTHER, _in_regime(at_m, not FIG3C_CROSS_TIER)))
     for name, sel in panels:
@@ -430,8 +434,8 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
             skipped[name] = "no evaluation rows with comm_reward"
             continue
         notes[name] = [budget_note(sel), _regime_words(sel),
-                       *_sweep_notes([r for r in runs if r in sel or r.num_uavs != m_c], "num_uavs", m_c, "num_tbs",
-                                     "M", "B", agg_c)]
+                       *_sweep_notes([r for r in runs if r in sel or r.num_uavs != m_c], "num_uavs", m_c,
+                                     "num_tbs", "M", "B", agg_c)]
         figures[name] = plot_sweep(
             agg_c, "num_tbs", "Number of TBSs $B$", r"Communication reward $\overline{\mathrm{WR}}$ [Mbps]",
             f"(c) Communication reward vs number of TBSs, M = {m_c} UAVs", y_from_zero=True,

@@ -23,15 +23,28 @@ def _cfg(num_uavs: int, num_tbs: int, cross_tier: bool):
 
     from hetnet_uav.config import compose, validate_config
 
-    cfg = OmegaConf.merge(compose(), OmegaConf.from_dotlist([
-        f"scenario.num_uavs={num_uavs}", f"scenario.num_tbs={num_tbs}",
-        f"radio.cross_tier_interference={str(cross_tier).lower()}"]))
+    cfg = OmegaConf.merge(
+        compose(),
+        OmegaConf.from_dotlist(
+            [
+                f"scenario.num_uavs={num_uavs}",
+                f"scenario.num_tbs={num_tbs}",
+                f"radio.cross_tier_interference={str(cross_tier).lower()}",
+            ]
+        ),
+    )
     validate_config(cfg)
     return cfg
 
 
-def mean_rate_mbps(num_tbs: int, cross_tier: bool, num_uavs: int = 20, trials: int = 40, seed: int = 1,
-                   altitude_m: Sequence[float] = (100.0, 140.0)) -> dict:
+def mean_rate_mbps(
+    num_tbs: int,
+    cross_tier: bool,
+    num_uavs: int = 20,
+    trials: int = 40,
+    seed: int = 1,
+    altitude_m: Sequence[float] = (100.0, 140.0),
+) -> dict:
     """Mean rate over UAVs and ``trials`` random placements (uniform over the area and the
     altitude band) of ``as_attached`` and ``haps_emptied`` (NaN when B Q_c < M) [Mbit/s], after
     the handover outage has passed (rates, no handover penalty)."""
@@ -45,8 +58,13 @@ def mean_rate_mbps(num_tbs: int, cross_tier: bool, num_uavs: int = 20, trials: i
     for trial in range(trials):
         net = ITNTN(cfg.radio, cfg.scenario, cfg.physics.dt_s, seed=trial)
         size = net.airspace_size_m
-        pos = np.column_stack([rng.uniform(0, size[0], num_uavs), rng.uniform(0, size[1], num_uavs),
-                               rng.uniform(altitude_m[0], altitude_m[1], num_uavs)])
+        pos = np.column_stack(
+            [
+                rng.uniform(0, size[0], num_uavs),
+                rng.uniform(0, size[1], num_uavs),
+                rng.uniform(altitude_m[0], altitude_m[1], num_uavs),
+            ]
+        )
         st = net.reset(pos)
         for _ in range(4):
             st = net.step(pos, keep)
@@ -62,10 +80,15 @@ def mean_rate_mbps(num_tbs: int, cross_tier: bool, num_uavs: int = 20, trials: i
             for _ in range(6):  # past the handover outage
                 st = net.step(pos, keep)
             emptied.append(st.rate_bps.mean() / 1e6)
-    return {"as_attached": float(np.mean(attached)), "haps_emptied": float(np.mean(emptied)) if emptied else np.nan}
+    return {
+        "as_attached": float(np.mean(attached)),
+        "haps_emptied": float(np.mean(emptied)) if emptied else np.nan,
+    }
 
 
-def association_table(tbs_values: Sequence[int] = tuple(range(9)), num_uavs: int = 20, trials: int = 40) -> pd.DataFrame:
+def association_table(
+    tbs_values: Sequence[int] = tuple(range(9)), num_uavs: int = 20, trials: int = 40
+) -> pd.DataFrame:
     """One row per B: the two rules' mean rates [Mbit/s] in both regimes."""
     rows = []
     for b in tbs_values:

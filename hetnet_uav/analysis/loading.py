@@ -32,8 +32,8 @@ MAX_SEARCH_DEPTH = 5
 
 #: Config keys that say how a job was run, not what it computed (never part of a run key).
 RUN_NOISE_KEYS = ("run_dir", "resume", "overwrite", "train.progress", "train.tensorboard", "train.device",
-                  "train.torch_threads", "train.log_every_s", "train.save_replay_buffer", "train.eval_trajectory",
-                  "train.checkpoint_every_uav_steps")
+                  "train.torch_threads", "train.log_every_s", "train.save_replay_buffer",
+                  "train.eval_trajectory", "train.checkpoint_every_uav_steps")
 
 
 def is_noise_key(key: str) -> bool:

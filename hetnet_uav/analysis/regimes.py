@@ -70,16 +70,21 @@ def check_not_mixed(runs: Sequence[RunRecord], figure: str, swept: Iterable[str]
     values = ", ".join(f"{v} in {n} runs" for v, n in counts.most_common())
     who = f"runs of {scope}" if scope != "methods" else "the methods' runs"
     more = f" (and {len(conflicts) - 1} more differences)" if len(conflicts) > 1 else ""
-    raise MixedRunsError(f"{figure}: refusing to mix runs: {who} differ in {key} ({values}){more}; "
-                         "draw each regime from its own runs")
+    raise MixedRunsError(
+        f"{figure}: refusing to mix runs: {who} differ in {key} ({values}){more}; "
+        "draw each regime from its own runs"
+    )
 
 
 def regime_label(cross_tier: Optional[bool]) -> str:
     """Words for ``radio.cross_tier_interference``."""
     if cross_tier is None:
         return "radio regime not recorded"
-    return ("shared carrier (cross-tier TBS-HAPS interference on)" if cross_tier
-            else "separate carriers (2.0 / 2.1 GHz, no cross-tier interference)")
+    return (
+        "shared carrier (cross-tier TBS-HAPS interference on)"
+        if cross_tier
+        else "separate carriers (2.0 / 2.1 GHz, no cross-tier interference)"
+    )
 
 
 # --------------------------------------------------------------------------- provenance
@@ -92,7 +97,9 @@ def provenance(runs: Sequence[RunRecord], set_info: Optional[dict] = None) -> Di
     from the present): ``{"commit", "command", "budget", "seeds", "date"}``, each one text."""
     set_info = set_info or {}
     commits = sorted({str(r.provenance.get("commit", "")) for r in runs if r.provenance.get("commit")})
-    commands = sorted({str(r.provenance.get("set_command", "")) for r in runs if r.provenance.get("set_command")})
+    commands = sorted(
+        {str(r.provenance.get("set_command", "")) for r in runs if r.provenance.get("set_command")}
+    )
     if not commands and set_info.get("command"):
         commands = [str(set_info["command"])]
     dates = sorted(str(r.provenance.get("finished", ""))[:10] for r in runs if r.provenance.get("finished"))
@@ -116,21 +123,38 @@ def provenance(runs: Sequence[RunRecord], set_info: Optional[dict] = None) -> Di
         "command": " | ".join(commands) if commands else "not recorded",
         "budget": budget,
         "seeds": ", ".join(str(s) for s in seeds) + f" ({len(seeds)})",
-        "date": (dates[0] if dates[0] == dates[-1] else f"{dates[0]} to {dates[-1]}") if dates else "not recorded",
+        "date": (dates[0] if dates[0] == dates[-1] else f"{dates[0]} to {dates[-1]}")
+        if dates
+        else "not recorded",
     }
 
 
-def provenance_lines(runs: Sequence[RunRecord], set_info: Optional[dict] = None, width: int = 150) -> List[str]:
+def provenance_lines(
+    runs: Sequence[RunRecord], set_info: Optional[dict] = None, width: int = 150
+) -> List[str]:
     """Footer lines: commit, date and seeds; the budget; the command (wrapped at ``width``)."""
     import textwrap
 
     p = provenance(runs, set_info)
-    return [f"commit {p['commit']}; runs finished {p['date']}; seeds {p['seeds']}", f"budget: {p['budget']}",
-            *textwrap.wrap(f"command: {p['command']}", width, subsequent_indent="    ")]
+    return [
+        f"commit {p['commit']}; runs finished {p['date']}; seeds {p['seeds']}",
+        f"budget: {p['budget']}",
+        *textwrap.wrap(f"command: {p['command']}", width, subsequent_indent="    "),
+    ]
 
 
 def provenance_header(runs: Sequence[RunRecord], set_info: Optional[dict] = None) -> str:
     """The Markdown block at the top of a summary."""
     p = provenance(runs, set_info)
-    return "\n".join([f"- commit: `{p['commit']}`", f"- command: `{p['command']}`", f"- budget: {p['budget']}",
-                      f"- seeds: {p['seeds']}", f"- runs finished: {p['date']}"]) + "\n"
+    return (
+        "\n".join(
+            [
+                f"- commit: `{p['commit']}`",
+                f"- command: `{p['command']}`",
+                f"- budget: {p['budget']}",
+                f"- seeds: {p['seeds']}",
+                f"- runs finished: {p['date']}",
+            ]
+        )
+        + "\n"
+    )

@@ -36,9 +36,24 @@ CURVE_BINS = 50
 #: episodes.csv metrics kept in the bins (the paper's four and the collision rate).
 CURVE_METRICS = ("transport_reward", "survival_steps", "comm_reward", "ho_prob", "collision")
 #: eval.csv columns kept in an entry (the rest of a run's eval.csv stays in its run directory).
-EVAL_COLUMNS = ("seed", "episode", "uav", "transport_reward", "survival_steps", "comm_reward", "ho_prob",
-                "handovers", "collision", "crash_cause", "truncated", "reached_target", "mean_rate_mbps",
-                "over_quota_frac", "llm_calls", "llm_failures")
+EVAL_COLUMNS = (
+    "seed",
+    "episode",
+    "uav",
+    "transport_reward",
+    "survival_steps",
+    "comm_reward",
+    "ho_prob",
+    "handovers",
+    "collision",
+    "crash_cause",
+    "truncated",
+    "reached_target",
+    "mean_rate_mbps",
+    "over_quota_frac",
+    "llm_calls",
+    "llm_failures",
+)
 ENTRY_FILES = ("config.yaml", "meta.json", "curve.csv", "eval.csv")
 
 
@@ -46,7 +61,9 @@ def is_results_set(path: os.PathLike | str) -> bool:
     return (Path(path) / SET_FILE).is_file()
 
 
-def learning_curve_bins(episodes: pd.DataFrame, budget_vector_steps: float, bins: int = CURVE_BINS) -> pd.DataFrame:
+def learning_curve_bins(
+    episodes: pd.DataFrame, budget_vector_steps: float, bins: int = CURVE_BINS
+) -> pd.DataFrame:
     """Bin a run's training episodes by training progress.
 
     Args:
@@ -95,8 +112,12 @@ def _write_json_atomic(path: Path, obj) -> None:
     os.replace(tmp, path)
 
 
-def export_run(run_dir: os.PathLike | str, entry_dir: os.PathLike | str,
-               provenance: Optional[Mapping] = None, key: Optional[str] = None) -> Path:
+def export_run(
+    run_dir: os.PathLike | str,
+    entry_dir: os.PathLike | str,
+    provenance: Optional[Mapping] = None,
+    key: Optional[str] = None,
+) -> Path:
     """Write the results entry of a finished run directory (see the module docstring).
 
     Args:
@@ -134,12 +155,28 @@ def export_run(run_dir: os.PathLike | str, entry_dir: os.PathLike | str,
         _round_frame(curve).to_csv(tmp / "curve.csv", index=False)
     ev = record.eval[[c for c in EVAL_COLUMNS if c in record.eval.columns]]
     _round_frame(ev).to_csv(tmp / "eval.csv", index=False)
-    status = json.loads((run_dir / "job_status.json").read_text()) if (run_dir / "job_status.json").is_file() else {}
-    meta = {"key": key or entry_dir.name, "method": record.method, "num_uavs": record.num_uavs,
-            "num_tbs": record.num_tbs, "seed": record.seed, "dt_s": record.dt_s, "t_max_steps": record.t_max_steps,
-            "budget_uav_steps": budget, "profile": record.profile, "status": status.get("status", "completed"),
-            "degraded": record.degraded, "train_episodes": int(len(record.episodes)),
-            "eval_rows": int(len(record.eval)), "provenance": prov, "complete": True}
+    status = (
+        json.loads((run_dir / "job_status.json").read_text())
+        if (run_dir / "job_status.json").is_file()
+        else {}
+    )
+    meta = {
+        "key": key or entry_dir.name,
+        "method": record.method,
+        "num_uavs": record.num_uavs,
+        "num_tbs": record.num_tbs,
+        "seed": record.seed,
+        "dt_s": record.dt_s,
+        "t_max_steps": record.t_max_steps,
+        "budget_uav_steps": budget,
+        "profile": record.profile,
+        "status": status.get("status", "completed"),
+        "degraded": record.degraded,
+        "train_episodes": int(len(record.episodes)),
+        "eval_rows": int(len(record.eval)),
+        "provenance": prov,
+        "complete": True,
+    }
     _write_json_atomic(tmp / "meta.json", meta)
     if entry_dir.exists():
         shutil.rmtree(entry_dir)
@@ -201,12 +238,22 @@ def load_results(results_dir: os.PathLike | str) -> RunSet:
         except Exception as exc:  # noqa: BLE001 - one entry, not the set
             skipped.append(f"{entry}: unreadable ({type(exc).__name__})")
             continue
-        rec = RunRecord(path=entry, name=entry.name, method=str(meta["method"]), num_uavs=int(meta["num_uavs"]),
-                        num_tbs=int(meta["num_tbs"]), seed=int(meta["seed"]), dt_s=float(meta.get("dt_s") or "nan"),
-                        status="complete", degraded=str(meta.get("degraded") or ""),
-                        overrides=list(meta.get("provenance", {}).get("overrides", [])),
-                        budget_uav_steps=meta.get("budget_uav_steps"), profile=str(meta.get("profile") or ""),
-                        t_max_steps=meta.get("t_max_steps"), eval=ev)
+        rec = RunRecord(
+            path=entry,
+            name=entry.name,
+            method=str(meta["method"]),
+            num_uavs=int(meta["num_uavs"]),
+            num_tbs=int(meta["num_tbs"]),
+            seed=int(meta["seed"]),
+            dt_s=float(meta.get("dt_s") or "nan"),
+            status="complete",
+            degraded=str(meta.get("degraded") or ""),
+            overrides=list(meta.get("provenance", {}).get("overrides", [])),
+            budget_uav_steps=meta.get("budget_uav_steps"),
+            profile=str(meta.get("profile") or ""),
+            t_max_steps=meta.get("t_max_steps"),
+            eval=ev,
+        )
         rec.bins = bins
         rec.config = flatten_config(cfg)
         rec.provenance = dict(meta.get("provenance", {}))

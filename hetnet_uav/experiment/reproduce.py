@@ -115,9 +115,14 @@ class ReproduceError(ValueError):
     """A bad argument of ``uav-hier reproduce`` (one line)."""
 
 
-def plan(profile: Profile, methods: Sequence[str] = ALL_METHODS, only: Optional[Sequence[str]] = None,
-         method_train: Optional[Dict[str, str]] = None, extra: Sequence[str] = (),
-         method_extra: Optional[Dict[str, List[str]]] = None) -> Tuple[List[Job], Dict[str, List[str]]]:
+def plan(
+    profile: Profile,
+    methods: Sequence[str] = ALL_METHODS,
+    only: Optional[Sequence[str]] = None,
+    method_train: Optional[Dict[str, str]] = None,
+    extra: Sequence[str] = (),
+    method_extra: Optional[Dict[str, List[str]]] = None,
+) -> Tuple[List[Job], Dict[str, List[str]]]:
     """The jobs of ``profile`` (each setting once, whatever figures share it) and figure -> keys.
 
     Args:
@@ -140,13 +145,22 @@ def plan(profile: Profile, methods: Sequence[str] = ALL_METHODS, only: Optional[
     figure_keys: Dict[str, List[str]] = {}
     for fig in only:
         keys = []
-        for (m, b, xt) in all_grids[fig]:
+        for m, b, xt in all_grids[fig]:
             for method in methods:
                 for seed in profile.seeds:
-                    ov = (f"method={method}", f"scenario.num_uavs={m}", f"scenario.num_tbs={b}",
-                          f"radio.cross_tier_interference={str(xt).lower()}", f"seed={seed}",
-                          f"train={method_train.get(method, profile.train)}", "train.progress=log",
-                          "train.tensorboard=false", *profile.extra, *extra, *method_extra.get(method, []))
+                    ov = (
+                        f"method={method}",
+                        f"scenario.num_uavs={m}",
+                        f"scenario.num_tbs={b}",
+                        f"radio.cross_tier_interference={str(xt).lower()}",
+                        f"seed={seed}",
+                        f"train={method_train.get(method, profile.train)}",
+                        "train.progress=log",
+                        "train.tensorboard=false",
+                        *profile.extra,
+                        *extra,
+                        *method_extra.get(method, []),
+                    )
                     job = Job(method, m, b, xt, seed, ov)
                     jobs.setdefault(job.key, job)
                     keys.append(job.key)
@@ -161,10 +175,19 @@ def git_commit(repo: Optional[Path] = None) -> str:
     """HEAD of the code's repository, ``+dirty`` when tracked files differ; ``unknown`` outside git."""
     repo = repo or Path(__file__).resolve().parents[2]
     try:
-        head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
-                              timeout=30, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=30).stdout.strip()
+        head = subprocess.run(
+            ["git", "-C", str(repo), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        ).stdout.strip()
         return head + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -224,7 +247,9 @@ class Driver:
         from hetnet_uav.analysis.results import read_entry_meta
 
         meta = read_entry_meta(self.entry_dir(job))
-        return meta is not None and list(meta.get("provenance", {}).get("overrides", [])) == list(job.overrides)
+        return meta is not None and list(meta.get("provenance", {}).get("overrides", [])) == list(
+            job.overrides
+        )
 
     # ------------------------------------------------------------------ launching
     def _train_argv(self, job: Job, resume: bool, overwrite: bool) -> List[str]:
@@ -232,11 +257,22 @@ class Driver:
         if self.launcher == "local":
             if resume:
                 return ["train", "resume=true", f"run_dir={rd}", *job.overrides]
-            return ["train", *job.overrides, f"hydra.run.dir={rd}", *(["overwrite=true"] if overwrite else [])]
+            return [
+                "train",
+                *job.overrides,
+                f"hydra.run.dir={rd}",
+                *(["overwrite=true"] if overwrite else []),
+            ]
         # one-job multirun through the Hydra launcher (Ray / SLURM); cwd of the job = its run dir
-        return ["train", "-m", f"hydra/launcher={LAUNCHERS[self.launcher]}", f"hydra.sweep.dir={rd.parent}",
-                f"hydra.sweep.subdir={rd.name}", *job.overrides,
-                *(["resume=true"] if resume else (["overwrite=true"] if overwrite else []))]
+        return [
+            "train",
+            "-m",
+            f"hydra/launcher={LAUNCHERS[self.launcher]}",
+            f"hydra.sweep.dir={rd.parent}",
+            f"hydra.sweep.subdir={rd.name}",
+            *job.overrides,
+            *(["resume=true"] if resume else (["overwrite=true"] if overwrite else [])),
+        ]
 
     def _call(self, job: Job, argv: List[str], log_path: Path) -> int:
         log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -246,8 +282,9 @@ class Driver:
             with self._lock:
                 if self._stopping:
                     return 130
-                proc = subprocess.Popen([*self.python, *argv], stdout=log, stderr=subprocess.STDOUT,
-                                        stdin=subprocess.DEVNULL)
+                proc = subprocess.Popen(
+                    [*self.python, *argv], stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
+                )
                 self._procs[job.key] = proc
             try:
                 return proc.wait()
@@ -310,7 +347,9 @@ class Driver:
         if code != 0:
             return Outcome(job.key, "failed", wall, f"exit code {code}; log: {log_path}")
         data = json.loads(prov_path.read_text())
-        data.update({"finished": _now(), "wall_time_s": round(wall + float(data.get("wall_time_s_before", 0.0)), 1)})
+        data.update(
+            {"finished": _now(), "wall_time_s": round(wall + float(data.get("wall_time_s_before", 0.0)), 1)}
+        )
         prov_path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
         try:
             export_run(rd, self.entry_dir(job), key=job.key)
@@ -319,11 +358,22 @@ class Driver:
         return Outcome(job.key, action, wall)
 
     def _write_prov(self, path: Path, job: Job, argv: List[str], started: str, previous: dict) -> None:
-        before = float(previous.get("wall_time_s", 0.0) or 0.0) if previous.get("overrides") == list(job.overrides) \
+        before = (
+            float(previous.get("wall_time_s", 0.0) or 0.0)
+            if previous.get("overrides") == list(job.overrides)
             else 0.0
-        data = {"commit": self.commit, "command": "uav-hier " + shlex.join(argv), "set_command": self.set_command,
-                "overrides": list(job.overrides), "key": job.key, "started": started, "launcher": self.launcher,
-                "wall_time_s_before": before, "host": os.uname().nodename}
+        )
+        data = {
+            "commit": self.commit,
+            "command": "uav-hier " + shlex.join(argv),
+            "set_command": self.set_command,
+            "overrides": list(job.overrides),
+            "key": job.key,
+            "started": started,
+            "launcher": self.launcher,
+            "wall_time_s_before": before,
+            "host": os.uname().nodename,
+        }
         path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
 
     def run(self, jobs: Sequence[Job], log=print) -> List[Outcome]:
@@ -332,8 +382,10 @@ class Driver:
 
         todo = [j for j in jobs if not self.finished(j)]
         done = len(jobs) - len(todo)
-        log(f"uav-hier reproduce: {len(jobs)} jobs, {done} finished (skipped), {len(todo)} to run "
-            f"on {self.launcher} ({self.n_jobs} at a time)")
+        log(
+            f"uav-hier reproduce: {len(jobs)} jobs, {done} finished (skipped), {len(todo)} to run "
+            f"on {self.launcher} ({self.n_jobs} at a time)"
+        )
         counter = {"n": 0}
 
         def one(job: Job) -> Outcome:
@@ -342,12 +394,15 @@ class Driver:
             out = self.run_job(job)
             with self._lock:
                 counter["n"] += 1
-                log(f"[{counter['n']}/{len(todo)}] {job.key}: {out.action} ({out.wall_s:.0f} s){' ' + out.detail if out.detail else ''}")
+                detail = f" {out.detail}" if out.detail else ""
+                log(f"[{counter['n']}/{len(todo)}] {job.key}: {out.action} ({out.wall_s:.0f} s){detail}")
             return out
 
         outcomes = [Outcome(j.key, "skipped") for j in jobs if j not in todo]
         if todo:
-            outcomes += Parallel(n_jobs=max(1, self.n_jobs), backend="threading")(delayed(one)(j) for j in todo)
+            outcomes += Parallel(n_jobs=max(1, self.n_jobs), backend="threading")(
+                delayed(one)(j) for j in todo
+            )
         return outcomes
 
 
@@ -357,30 +412,50 @@ def _parse_method_map(items: Sequence[str], what: str) -> Dict[str, List[str]]:
     for item in items:
         method, sep, value = item.partition(":" if what == "--set" else "=")
         if not sep or method not in ALL_METHODS or not value:
-            raise ReproduceError(f"{what} {item!r}: expected METHOD{':KEY=VALUE' if what == '--set' else '=PROFILE'} "
-                                 f"with METHOD one of {', '.join(ALL_METHODS)}")
+            raise ReproduceError(
+                f"{what} {item!r}: expected METHOD{':KEY=VALUE' if what == '--set' else '=PROFILE'} "
+                f"with METHOD one of {', '.join(ALL_METHODS)}"
+            )
         out.setdefault(method, []).append(value)
     return out
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="uav-hier reproduce", description="the paper's Fig. 3a-d from one command "
-                                "(resumable: re-run it to continue; docs/reproduce.md)")
+    p = argparse.ArgumentParser(
+        prog="uav-hier reproduce",
+        description="the paper's Fig. 3a-d from one command "
+        "(resumable: re-run it to continue; docs/reproduce.md)",
+    )
     p.add_argument("profile", help=f"budget and grid: {', '.join(PROFILES)}")
-    p.add_argument("--out", default=None,
-                   help="work directory of the run directories (default outputs/reproduce/<profile>)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="work directory of the run directories (default outputs/reproduce/<profile>)",
+    )
     p.add_argument("--results", default=None, help="the results set (default results/<profile>)")
     p.add_argument("--launcher", default="local", help="local (joblib), ray or slurm (Hydra launchers)")
     p.add_argument("--n-jobs", type=int, default=None, help="jobs at a time (default: cores; ray/slurm: 64)")
-    p.add_argument("--only", default=None, help="figures, comma-separated: " + ", ".join(grids(PROFILES["smoke"])))
+    p.add_argument(
+        "--only", default=None, help="figures, comma-separated: " + ", ".join(grids(PROFILES["smoke"]))
+    )
     p.add_argument("--methods", default=None, help="methods, comma-separated (default: all nine)")
     p.add_argument("--seeds", default=None, help="seeds, comma-separated (default: the profile's)")
     p.add_argument("--tbs", default=None, help="B values of Fig. 3c, comma-separated")
     p.add_argument("--uavs", default=None, help="M values of Fig. 3d, comma-separated")
-    p.add_argument("--budget", action="append", default=[], metavar="METHOD=PROFILE",
-                   help="a method's train profile, e.g. envelope=paper (repeatable)")
-    p.add_argument("--set", action="append", default=[], metavar="[METHOD:]KEY=VALUE",
-                   help="an override of every job, or of one method's jobs (repeatable)")
+    p.add_argument(
+        "--budget",
+        action="append",
+        default=[],
+        metavar="METHOD=PROFILE",
+        help="a method's train profile, e.g. envelope=paper (repeatable)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="[METHOD:]KEY=VALUE",
+        help="an override of every job, or of one method's jobs (repeatable)",
+    )
     p.add_argument("--no-figures", action="store_true", help="run and export only")
     p.add_argument("--figures-out", default=None, help="where to draw (default <results>/figures)")
     return p
@@ -410,9 +485,14 @@ def main(argv: Optional[Sequence[str]] = None, log=print) -> int:
         if args.n_jobs is not None and args.n_jobs < 1:
             raise ReproduceError(f"--n-jobs {args.n_jobs}: must be >= 1")
         base = PROFILES[args.profile]
-        profile = Profile(base.name, base.train, _ints(args.seeds, "--seeds") or base.seeds,
-                          _ints(args.tbs, "--tbs") or base.tbs_values, _ints(args.uavs, "--uavs") or base.uav_values,
-                          base.extra)
+        profile = Profile(
+            base.name,
+            base.train,
+            _ints(args.seeds, "--seeds") or base.seeds,
+            _ints(args.tbs, "--tbs") or base.tbs_values,
+            _ints(args.uavs, "--uavs") or base.uav_values,
+            base.extra,
+        )
         methods = [m for m in (args.methods or ",".join(ALL_METHODS)).split(",") if m]
         method_train = {k: v[-1] for k, v in _parse_method_map(args.budget, "--budget").items()}
         bad = [v for v in method_train.values() if v not in PROFILES]
@@ -436,22 +516,36 @@ def main(argv: Optional[Sequence[str]] = None, log=print) -> int:
 
     info = read_set(results) if (results / SET_FILE).is_file() else {}
     sessions = list(info.get("sessions", []))
-    info.update({"name": results.name, "profile": profile.name, "command": command,
-                 "jobs": [j.key for j in jobs], "grids": figure_keys, "commit": driver.commit,
-                 "seeds": list(profile.seeds), "methods": methods})
+    info.update(
+        {
+            "name": results.name,
+            "profile": profile.name,
+            "command": command,
+            "jobs": [j.key for j in jobs],
+            "grids": figure_keys,
+            "commit": driver.commit,
+            "seeds": list(profile.seeds),
+            "methods": methods,
+        }
+    )
     write_set(results, info)
 
     def on_signal(signum, frame):  # SIGTERM: stop like Ctrl-C
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, on_signal) if threading.current_thread() is threading.main_thread() \
+    previous = (
+        signal.signal(signal.SIGTERM, on_signal)
+        if threading.current_thread() is threading.main_thread()
         else None
+    )
     t0 = time.perf_counter()
     started = _now()
     try:
         outcomes = driver.run(jobs, log=log)
     except KeyboardInterrupt:
-        log("uav-hier reproduce: interrupted; stopping the running jobs (re-run the same command to continue)")
+        log(
+            "uav-hier reproduce: interrupted; stopping the running jobs (re-run the same command to continue)"
+        )
         driver.stop()
         return 130
     finally:
@@ -461,10 +555,21 @@ def main(argv: Optional[Sequence[str]] = None, log=print) -> int:
     for o in outcomes:
         counts[o.action] = counts.get(o.action, 0) + 1
     wall = time.perf_counter() - t0
-    per_fig = {fig: round(sum(o.wall_s for o in outcomes if o.key in set(keys)), 1)
-               for fig, keys in figure_keys.items()}
-    sessions.append({"started": started, "wall_s": round(wall, 1), "launcher": args.launcher, "n_jobs": n_jobs,
-                     "counts": counts, "job_wall_s_by_figure": per_fig, "commit": driver.commit})
+    per_fig = {
+        fig: round(sum(o.wall_s for o in outcomes if o.key in set(keys)), 1)
+        for fig, keys in figure_keys.items()
+    }
+    sessions.append(
+        {
+            "started": started,
+            "wall_s": round(wall, 1),
+            "launcher": args.launcher,
+            "n_jobs": n_jobs,
+            "counts": counts,
+            "job_wall_s_by_figure": per_fig,
+            "commit": driver.commit,
+        }
+    )
     info["sessions"] = sessions
     write_set(results, info)
     failed = [o for o in outcomes if o.action == "failed"]
