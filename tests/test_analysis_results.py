@@ -245,6 +245,8 @@ def test_claim_verdicts_from_intervals(tmp_path):
         )
         _run(tmp_path, f"e{s}", method="edge_only", seed=s, value=9.0 + s, ho=0.002 + 0.001 * s)
         _run(tmp_path, f"a{s}", method="haps_only", seed=s, value=12.0 + 0.1 * s, ho=0.005)
+    # the other radio regime at the same setting never enters the default-regime claims or tables
+    _run(tmp_path, "hx", method="hier_llm", seed=0, xt=True, value=100.0)
     got = {c.claim: c for c in claims.paper_claims(load_runs(tmp_path))}
     assert got["hier_llm above edge_only in transport reward (M = 20, B = 4)"].verdict == claims.NOT_SEPARABLE
     assert (
@@ -259,6 +261,8 @@ def test_claim_verdicts_from_intervals(tmp_path):
     assert hh in got["hier_llm ends with the highest transport reward"].numbers
     table = claims.claims_table_markdown(list(got.values()))
     assert table.splitlines()[0].startswith("| Fig. | paper claim | verdict |") and "**reproduced**" in table
+    abl = claims.claims_markdown(load_runs(tmp_path)).split("## Ablations")[1]
+    assert "| Hierarchical LLM (proposed) | 10.1 ± 0.25 (n=3) |" in abl
 
 
 def test_claims_fig3c_dip_and_recovery(tmp_path):
@@ -268,3 +272,13 @@ def test_claims_fig3c_dip_and_recovery(tmp_path):
     got = {c.claim: c for c in claims.paper_claims(load_runs(tmp_path))}
     dip = next(c for k, c in got.items() if k.startswith("hier_llm's comm reward dips"))
     assert dip.verdict == claims.REPRODUCED and "dip B = 1" in dip.numbers and "(B = 4)" in dip.numbers
+
+
+def test_uav_hier_figures_refuses_mixed_runs_in_one_line(tmp_path, capsys):
+    from hetnet_uav.cli.main import main
+
+    _run(tmp_path, "s0", seed=0, xt=False)
+    _run(tmp_path, "s1", seed=1, xt=False, dt_s=0.02)
+    assert main(["figures", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "refusing to mix runs" in err[0] and "physics.dt_s" in err[0]

@@ -352,6 +352,12 @@ def ablation_table(
     return "\n".join(lines) + "\n"
 
 
+def _default_regime(runs) -> Optional[bool]:
+    """The radio default (separate carriers) when the runs hold it, else None (any)."""
+    runs = runs.complete if isinstance(runs, RunSet) else runs
+    return False if any(r.cross_tier is False for r in runs) else None
+
+
 def claims_table_markdown(claims: Sequence[Claim]) -> str:
     """The short table for the README: one row per claim, verdict in bold."""
     lines = ["| Fig. | paper claim | verdict | numbers (mean ± 95 % CI over seeds) |", "|---|---|---|---|"]
@@ -389,7 +395,7 @@ def claims_markdown(
         "",
         f"## Ablations at M = {num_uavs}, B = {num_tbs}",
         "",
-        ablation_table(runs, num_uavs, num_tbs),
+        ablation_table(runs, num_uavs, num_tbs, _default_regime(runs)),
     ]
     return "\n".join(lines)
 

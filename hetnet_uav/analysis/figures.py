@@ -173,9 +173,8 @@ def plot_training_curves(curves: pd.DataFrame, ylabel: str, title: str, referenc
     window = int(curves["window"].iloc[0]) if len(curves) else 1
     ax.set_ylabel(ylabel)
     if binned:
-        n_bins = int(curves.groupby("method").size().max()) if len(curves) else 0
         ax.set_xlabel("training progress [UAV transitions]")
-        ax.set_title(f"{title}\nmean of the UAV-episodes ending in each of {n_bins} bins of training; "
+        ax.set_title(f"{title}\nmean of the UAV-episodes ending in each bin of {window:,} UAV transitions; "
                      f"{interval_note(n_seeds)}", fontsize=9)
     else:
         ax.set_xlabel("UAV-episode (index in order of ending)")
