@@ -344,13 +344,14 @@ class Driver:
             self._write_prov(prov_path, job, argv, started=_now(), previous=prov)
             code = self._call(job, argv, log_path)
         wall = time.perf_counter() - t0
+        data = json.loads(prov_path.read_text())
+        # the job's wall time summed over its sittings (an interrupted one counts towards its resume)
+        data["wall_time_s"] = round(wall + float(data.get("wall_time_s_before", 0.0)), 1)
+        if code == 0:
+            data["finished"] = _now()
+        prov_path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
         if code != 0:
             return Outcome(job.key, "failed", wall, f"exit code {code}; log: {log_path}")
-        data = json.loads(prov_path.read_text())
-        data.update(
-            {"finished": _now(), "wall_time_s": round(wall + float(data.get("wall_time_s_before", 0.0)), 1)}
-        )
-        prov_path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
         try:
             export_run(rd, self.entry_dir(job), key=job.key)
         except Exception as exc:  # noqa: BLE001 - reported, the next run of the command retries it
@@ -358,11 +359,8 @@ class Driver:
         return Outcome(job.key, action, wall)
 
     def _write_prov(self, path: Path, job: Job, argv: List[str], started: str, previous: dict) -> None:
-        before = (
-            float(previous.get("wall_time_s", 0.0) or 0.0)
-            if previous.get("overrides") == list(job.overrides)
-            else 0.0
-        )
+        # a resume continues the run: its earlier sittings' wall time counts; a fresh start does not
+        before = float(previous.get("wall_time_s", 0.0) or 0.0) if "resume=true" in argv else 0.0
         data = {
             "commit": self.commit,
             "command": "uav-hier " + shlex.join(argv),
