@@ -11,7 +11,7 @@ import pytest
 from hetnet_uav.analysis.sweeps import expected_jobs, sweep_jobs
 from hetnet_uav.config import compose
 
-LEARNED = ("ddqn", "envelope", "hier_llm")
+LEARNED = ("ddqn", "envelope", "hier_llm", "edge_only", "haps_only")  # the ablations included (issue 32)
 REFERENCES = ("scripted", "scripted_naive", "hover_best_node", "random")  # evaluation-only jobs
 METHODS = LEARNED + REFERENCES
 SEEDS = [0, 1, 2]
@@ -45,7 +45,7 @@ def test_tbs_count_configs(b):
 def test_training_curve_sweeps(exp):
     jobs = sweep_jobs([f"+exp={exp}"])
     expected = [[f"method={m}", f"seed={s}", f"+exp={exp}"] for m, s in itertools.product(METHODS, SEEDS)]
-    assert len(jobs) == len(METHODS) * 3  # 9 training jobs + 12 reference evaluations
+    assert len(jobs) == len(METHODS) * 3  # 15 training jobs + 12 reference evaluations
     assert _as_sets(jobs) == _as_sets(expected)
     cfg = compose([f"+exp={exp}", "method=hier_llm", "seed=2"])
     assert (cfg.scenario.num_uavs, cfg.scenario.num_tbs, cfg.method.name, cfg.seed) == (20, 4, "hier_llm", 2)
@@ -78,9 +78,10 @@ def test_fig3d_sweep_methods_by_uavs_by_seed():
 def test_fig3d_large_sweep_goes_beyond_the_paper():
     """Issue 14: M = 30 ... 1000 at B = 4, quick profile, every method, three seeds."""
     jobs = sweep_jobs(["+exp=fig3d_large"])
+    methods = ("ddqn", "envelope", "hier_llm") + REFERENCES  # beyond the paper: no ablations
     expected = [[f"method={m}", f"scenario.num_uavs={n}", f"seed={s}", "+exp=fig3d_large"]
-                for m, n, s in itertools.product(METHODS, [30, 100, 300, 1000], SEEDS)]
-    assert len(jobs) == len(METHODS) * 4 * 3 == 84  # 36 training jobs + 48 reference evaluations
+                for m, n, s in itertools.product(methods, [30, 100, 300, 1000], SEEDS)]
+    assert len(jobs) == len(methods) * 4 * 3 == 84  # 36 training jobs + 48 reference evaluations
     assert _as_sets(jobs) == _as_sets(expected)
     assert sum(1 for j in jobs if any(o.split("=")[1] in LEARNED for o in j if o.startswith("method="))) == 36
     for job in (jobs[0], jobs[-1], ["method=hier_llm", "scenario.num_uavs=1000", "seed=2",
