@@ -35,7 +35,7 @@ COMMANDS = {
 }
 
 USAGE = "usage: uav-hier <command> [options | hydra overrides...]\n\ncommands:\n" + "\n".join(
-    f"  {name:<8} {text}" for name, text in COMMANDS.items()
+    f"  {name:<10} {text}" for name, text in COMMANDS.items()
 ) + "\n\n'uav-hier <command> --help' for one command's help; Hydra commands also take --cfg job, -m, --info."
 
 EXIT_USER_ERROR = 2
