@@ -437,7 +437,8 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
                                      "num_tbs", "M", "B", agg_c)]
         figures[name] = plot_sweep(
             agg_c, "num_tbs", "Number of TBSs $B$", r"Communication reward $\overline{\mathrm{WR}}$ [Mbps]",
-            f"(c) Communication reward vs number of TBSs, M = {m_c} UAVs", y_from_zero=True,
+            f"(c) Communication reward vs number of TBSs, M = {m_c} UAVs{_regime_title(sel)}",
+            y_from_zero=True,
             notes=notes[name] + provenance_lines(sel, set_info))
     b_d = _pick_value([r.num_tbs for r in runs], reference_tbs)
     sel_d = _prefer_regime([r for r in runs if r.num_tbs == b_d], DEFAULT_CROSS_TIER)
@@ -455,6 +456,13 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
             notes=notes["fig3d_ho_prob_vs_uavs"] + provenance_lines(sel_d, set_info), x_scale=m_scale,
             y_scale=ho_scale)
     return figures, skipped
+
+
+def _regime_title(runs: Sequence[RunRecord]) -> str:
+    values = sorted({r.cross_tier for r in runs if r.cross_tier is not None})
+    if len(values) != 1:
+        return ""
+    return ", shared carrier" if values[0] else ", separate carriers"
 
 
 def _regime_words(runs: Sequence[RunRecord]) -> str:
