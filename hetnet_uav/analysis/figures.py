@@ -415,9 +415,9 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
                              f"{len(other)} runs at other settings or regimes")
         notes[name] = fig_notes
         t_max = _t_max_steps(curve_runs) if metric == "survival_steps" else None
+        footer = fig_notes + provenance_lines(curve_runs, set_info, budget=False)
         figures[name] = plot_training_curves(curves, ylabel, title, references=ref_agg, y_from_zero=from_zero,
-                                             notes=fig_notes + provenance_lines(curve_runs, set_info),
-                                             y_max=t_max, binned=binned)
+                                             notes=footer, y_max=t_max, binned=binned)
 
     m_c = _pick_value([r.num_uavs for r in runs], reference_uavs)
     at_m = [r for r in runs if r.num_uavs == m_c]
@@ -439,7 +439,7 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
             agg_c, "num_tbs", "Number of TBSs $B$", r"Communication reward $\overline{\mathrm{WR}}$ [Mbps]",
             f"(c) Communication reward vs number of TBSs, M = {m_c} UAVs{_regime_title(sel)}",
             y_from_zero=True,
-            notes=notes[name] + provenance_lines(sel, set_info))
+            notes=notes[name] + provenance_lines(sel, set_info, budget=False))
     b_d = _pick_value([r.num_tbs for r in runs], reference_tbs)
     sel_d = _prefer_regime([r for r in runs if r.num_tbs == b_d], DEFAULT_CROSS_TIER)
     check_not_mixed(sel_d, "fig3d_ho_prob_vs_uavs", swept=("scenario.num_uavs",))
@@ -453,8 +453,8 @@ def draw_figures(runset: RunSet, smoothing_window: Optional[int] = None, referen
         figures["fig3d_ho_prob_vs_uavs"] = plot_sweep(
             agg_d, "num_uavs", "Number of UAVs $M$", "Handover probability [handovers per control step]",
             f"(d) Handover probability vs number of UAVs, B = {b_d} TBSs", y_from_zero=True,
-            notes=notes["fig3d_ho_prob_vs_uavs"] + provenance_lines(sel_d, set_info), x_scale=m_scale,
-            y_scale=ho_scale)
+            notes=notes["fig3d_ho_prob_vs_uavs"] + provenance_lines(sel_d, set_info, budget=False),
+            x_scale=m_scale, y_scale=ho_scale)
     return figures, skipped
 
 

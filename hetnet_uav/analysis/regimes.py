@@ -130,15 +130,17 @@ def provenance(runs: Sequence[RunRecord], set_info: Optional[dict] = None) -> Di
 
 
 def provenance_lines(
-    runs: Sequence[RunRecord], set_info: Optional[dict] = None, width: int = 150
+    runs: Sequence[RunRecord], set_info: Optional[dict] = None, width: int = 150, budget: bool = True
 ) -> List[str]:
-    """Footer lines: commit, date and seeds; the budget; the command (wrapped at ``width``)."""
+    """Footer lines: commit, date and seeds; the budget (``budget=False``: only when the methods'
+    budgets differ, the figures' own budget note naming the rest); the command (wrapped at ``width``)."""
     import textwrap
 
     p = provenance(runs, set_info)
+    per_method = ": " in p["budget"]  # "ddqn, hier_llm: 1,000,000 (quick); envelope: ..."
     return [
         f"commit {p['commit']}; runs finished {p['date']}; seeds {p['seeds']}",
-        f"budget: {p['budget']}",
+        *([f"budget: {p['budget']}"] if budget or per_method else []),
         *textwrap.wrap(f"command: {p['command']}", width, subsequent_indent="    "),
     ]
 
