@@ -198,3 +198,13 @@ def test_cluster_path_one_job_multirun_through_a_hydra_launcher(tmp_path):
     meta = read_entry_meta(driver.entry_dir(job))
     assert meta["method"] == "random" and meta["num_uavs"] == 5 and meta["eval_rows"] > 0
     assert (driver.run_dir(job) / ".hydra" / "config.yaml").is_file()
+
+
+def test_dry_run_prints_the_plan_and_runs_nothing(tmp_path):
+    lines = []
+    argv = ["quick", "--out", str(tmp_path / "w"), "--results", str(tmp_path / "r"), "--dry-run"]
+    assert rp.main(argv, log=lines.append) == 0
+    assert lines[0].startswith("621 jobs (345 learned, 276 reference), 0 finished, 621 to run")
+    assert "  fig3a: 27 jobs (15 learned), 0 finished" in lines
+    assert "  fig3c: 243 jobs (135 learned), 0 finished" in lines
+    assert not (tmp_path / "r").exists() and not (tmp_path / "w").exists()

@@ -405,6 +405,22 @@ class Driver:
 
 
 # --------------------------------------------------------------------------- entry point
+def plan_lines(driver: Driver, jobs: Sequence[Job], figure_keys: Dict[str, List[str]]) -> List[str]:
+    """The plan in words: per figure its jobs (learned / reference) and how many are finished."""
+    by_key = {j.key: j for j in jobs}
+    done = {j.key for j in jobs if driver.finished(j)}
+    lines = [
+        f"{len(jobs)} jobs ({sum(j.learned for j in jobs)} learned, {sum(not j.learned for j in jobs)} "
+        f"reference), {len(done)} finished, {len(jobs) - len(done)} to run; results set {driver.results_dir}"
+    ]
+    for fig, keys in figure_keys.items():
+        learned = sum(by_key[k].learned for k in keys)
+        lines.append(
+            f"  {fig}: {len(keys)} jobs ({learned} learned), {sum(k in done for k in keys)} finished"
+        )
+    return lines
+
+
 def _parse_method_map(items: Sequence[str], what: str) -> Dict[str, List[str]]:
     out: Dict[str, List[str]] = {}
     for item in items:
@@ -455,6 +471,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="an override of every job, or of one method's jobs (repeatable)",
     )
     p.add_argument("--no-figures", action="store_true", help="run and export only")
+    p.add_argument(
+        "--dry-run", action="store_true", help="print the plan (jobs per figure, finished, to run) and stop"
+    )
     p.add_argument("--figures-out", default=None, help="where to draw (default <results>/figures)")
     return p
 
@@ -510,6 +529,10 @@ def main(argv: Optional[Sequence[str]] = None, log=print) -> int:
     n_jobs = args.n_jobs or (os.cpu_count() or 1 if args.launcher == "local" else 64)
     command = "uav-hier reproduce " + shlex.join(list(sys.argv[1:] if argv is None else argv))
     driver = Driver(work, results, args.launcher, n_jobs, set_command=command, commit=git_commit())
+    if args.dry_run:
+        for line in plan_lines(driver, jobs, figure_keys):
+            log(line)
+        return 0
     from hetnet_uav.analysis.results import SET_FILE, read_set, write_set
 
     info = read_set(results) if (results / SET_FILE).is_file() else {}
