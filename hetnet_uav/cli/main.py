@@ -35,10 +35,11 @@ COMMANDS = {
     "figures": "regenerate the paper's Fig. 3a-d and summary tables from run directories",
     "bench": "benchmarks: uav-hier bench {sim,radio,env,train,llm,references,learn} [--json]",
     "render": "3D plot / GIF of a run's evaluation episode: uav-hier render run_dir=DIR",
+    "reproduce": "the paper's Fig. 3a-d, resumable: uav-hier reproduce {smoke,quick,paper} [--launcher ray]",
 }
 
 USAGE = "usage: uav-hier <command> [options | hydra overrides...]\n\ncommands:\n" + "\n".join(
-    f"  {name:<8} {text}" for name, text in COMMANDS.items()
+    f"  {name:<10} {text}" for name, text in COMMANDS.items()
 ) + "\n\n'uav-hier <command> --help' for one command's help; Hydra commands also take --cfg job, -m, --info."
 
 EXIT_USER_ERROR = 2
@@ -688,6 +689,10 @@ def main(argv: List[str] | None = None) -> int:
         return _cmd_hydra(command, rest)
     if command == "figures":
         return _cmd_figures(rest)
+    if command == "reproduce":  # plain argparse (experiment/reproduce.py)
+        from hetnet_uav.experiment.reproduce import main as reproduce
+
+        return reproduce(rest)
     return _cmd_bench(rest)
 
 
