@@ -22,10 +22,12 @@ reward:
   energy_penalty: 0.1        # lambda, energy penalty coefficient
   distance_scale_m: 100.0    # d_scale; 1.0 is the paper-literal exp(-||x - x_target||)
   crash_penalty: -100.0      # rho_crash, collision crash penalty
-  proximity_penalty: -30.0   # safety objective, our shaping (not Table I): -30 x danger in [0, 1] per step (docs/modeling/env.md)
-  proximity_range_factor: 3.0  # danger = depth into the Warning zone d_safe <= d <= 3 d_safe (Sec. IV-D) ...
-  proximity_horizon_s: 2.0     # ... of the predicted closest approach within 2 s, x (1 - t*/2 s); 0: the distance now
-  proximity_of: action         # action: the approach if the UAV flies its chosen primitive from s; state: s' at its velocities
+  proximity_penalty: -10.0   # safety objective: -10 x (1 - d_nn / (3 d_safe))+ per step in the Warning zone (our shaping)
+  proximity_range_factor: 3.0  # Warning zone d_safe <= d <= 3 d_safe (Sec. IV-D); also the reach of approach_penalty
+  proximity_horizon_s: 0.0     # > 0: the Warning-zone depth of the predicted closest approach instead of the distance now
+  approach_penalty: -30.0      # safety objective, our shaping: -30 x danger of the chosen primitive's closest approach (docs/modeling/env.md)
+  approach_horizon_s: 2.0      # danger = (1 - d*/(3 d_safe))+ (1 - t*/2 s), closing neighbours only
+  approach_closing_only: true
   crash_causes: [separation, ground, out_of_bounds, obstacle, flipped]
   alpha: [1.0, 0.1, 0.2]     # alpha_{1,2,3}, UAV reward weights (projected onto the simplex by default)
   normalize_alpha: true

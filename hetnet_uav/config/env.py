@@ -65,7 +65,9 @@ class RewardConfig:
     proximity_penalty: float = bounded(0.0, le=0.0)  # safety objective: x depth into the Warning zone per step
     proximity_range_factor: float = bounded(3.0, gt=0.0)  # Warning zone reaches this x d_safe (paper: 3)
     proximity_horizon_s: float = bounded(0.0, ge=0.0, le=10.0)  # > 0: depth of the predicted closest approach over this [s]
-    proximity_of: str = bounded("state", choices=["state", "action"])  # approach of s' at its velocities, or of s under the chosen primitive
+    approach_penalty: float = bounded(0.0, le=0.0)  # safety objective: x danger of the chosen primitive's closest approach
+    approach_horizon_s: float = bounded(2.0, gt=0.0, le=10.0)  # T_h of approach_penalty [s]
+    approach_closing_only: bool = True  # approach_penalty only for neighbours the primitive closes on (t* > 0)
     haps_eta: List[float] = bounded(ge=0.0, length=2)
 
 

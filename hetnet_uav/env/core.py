@@ -85,7 +85,8 @@ class SwarmEnv:
         self.action_space = spaces.Discrete(self.n_actions)
         rho = self.reward_model.crash_penalty
         self.reward_space = spaces.Box(
-            low=np.array([-np.inf, -np.inf, min(rho, 0.0) + min(self.reward_model.proximity_penalty, 0.0)],
+            low=np.array([-np.inf, -np.inf, min(rho, 0.0) + min(self.reward_model.proximity_penalty, 0.0)
+                          + min(self.reward_model.approach_penalty, 0.0)],
                          dtype=np.float32),
             high=np.array([1.0 if not (self.reward_model.progress_weight or self.reward_model.arrival_reward)
                            else np.inf, np.inf, 0.0], dtype=np.float32), dtype=np.float32,
@@ -216,13 +217,13 @@ class SwarmEnv:
         self._apply_override()
         prev_dist = self._dist_to_target()  # from the state itself: stays right after swarm.set_state (tests)
         rm = self.reward_model
-        prox = None
-        if rm.proximity_penalty and rm.proximity_of == "action" and self.num_uavs > 1:
+        prox = approach = None
+        if rm.approach_penalty and self.num_uavs > 1:
             # the chosen primitive's predicted closest approach, from s: a risky command costs at once
             nb = self._neighbours()
             t_star, miss = closest_approach(self.swarm.pos_m, self.swarm.vel_mps, nb[0], nb[2],
-                                            rm.proximity_horizon_s, own_vel_mps=self._primitive_vel[prim])
-            prox = rm.approach_proximity(t_star, miss, self._d_safe_m)
+                                            rm.approach_horizon_s, own_vel_mps=self._primitive_vel[prim])
+            approach = rm.approach(t_star, miss, self._d_safe_m)
 
         sim = self.swarm.step(prim)
         self._last_sim = sim
@@ -237,7 +238,7 @@ class SwarmEnv:
         causes = {c: np.asarray(getattr(sim, c), dtype=bool) for c in CRASH_CAUSES}
         crash = self.reward_model.crash_flags(causes)
         wr = np.asarray(link.wr_mbps, dtype=np.float64)
-        if rm.proximity_penalty and rm.proximity_of == "state" and self.num_uavs > 1:
+        if rm.proximity_penalty and self.num_uavs > 1:
             nb = self._neighbours()
             if self.reward_model.proximity_horizon_s > 0.0:
                 t_star, miss = closest_approach(self.swarm.pos_m, self.swarm.vel_mps, nb[0], nb[2],
@@ -245,7 +246,7 @@ class SwarmEnv:
                 prox = self.reward_model.approach_proximity(t_star, miss, self._d_safe_m)
             else:
                 prox = self.reward_model.proximity(nb[1][:, 0], self._d_safe_m)
-        r_vec = self.reward_model.vector(r_tran, wr, crash, prox)
+        r_vec = self.reward_model.vector(r_tran, wr, crash, prox, approach)
         scalar = scalarize(r_vec, alpha)
         handover = np.asarray(link.handover, dtype=bool)
         rate = np.asarray(link.rate_bps, dtype=np.float64)

@@ -53,7 +53,9 @@ class RewardModel:
         self.proximity_penalty = float(reward_cfg.get("proximity_penalty", 0.0))  # <= 0
         self.proximity_range_factor = float(reward_cfg.get("proximity_range_factor", 3.0))
         self.proximity_horizon_s = float(reward_cfg.get("proximity_horizon_s", 0.0))
-        self.proximity_of = str(reward_cfg.get("proximity_of", "state"))
+        self.approach_penalty = float(reward_cfg.get("approach_penalty", 0.0))  # <= 0
+        self.approach_horizon_s = float(reward_cfg.get("approach_horizon_s", 2.0))
+        self.approach_closing_only = bool(reward_cfg.get("approach_closing_only", True))
         self.eta = tuple(float(e) for e in reward_cfg.haps_eta)  # eta_1, eta_2
         causes = [str(c) for c in reward_cfg.crash_causes]
         unknown = sorted(set(causes) - set(CRASH_CAUSES))
@@ -113,8 +115,19 @@ class RewardModel:
         return approach_danger(t_star_s, miss_m, self.proximity_range_factor * float(d_safe_m),
                                self.proximity_horizon_s)
 
+    def approach(self, t_star_s: np.ndarray, miss_m: np.ndarray, d_safe_m: float) -> np.ndarray:
+        """Danger of the chosen primitive's predicted closest approach, ``(M, K), (M, K) -> (M,)``:
+        ``max_j (1 - d*_j / (f d_safe))+ (1 - t*_j / T_h)`` over the neighbours it closes on
+        (t* > 0; all with ``approach_closing_only=false``), T_h = ``approach_horizon_s``. Holding
+        still or moving apart costs nothing here (the Warning-zone term prices being near).
+        """
+        miss = np.asarray(miss_m, dtype=np.float64)
+        if self.approach_closing_only:
+            miss = np.where(np.asarray(t_star_s) > 0.0, miss, np.inf)
+        return approach_danger(t_star_s, miss, self.proximity_range_factor * float(d_safe_m), self.approach_horizon_s)
+
     def vector(self, r_tran: np.ndarray, wr_mbps: np.ndarray, crash: np.ndarray,
-               proximity: np.ndarray | None = None) -> np.ndarray:
+               proximity: np.ndarray | None = None, approach: np.ndarray | None = None) -> np.ndarray:
         """r_vec = [R_tran, WR / wr_scale, rho_crash * crash + rho_prox * proximity], ``(M, 3)`` float32.
 
         The third objective is safety (the prompt's "Safety"): the crash penalty, plus a graded
@@ -126,6 +139,8 @@ class RewardModel:
         safety = self.crash_penalty * np.asarray(crash)
         if self.proximity_penalty and proximity is not None:
             safety = safety + self.proximity_penalty * np.asarray(proximity)
+        if self.approach_penalty and approach is not None:
+            safety = safety + self.approach_penalty * np.asarray(approach)
         out[:, 2] = safety + 0.0  # no -0.0
         return out
 
