@@ -94,22 +94,42 @@ def test_observation_groups_read_the_hand_computed_numbers():
     assert np.array_equal(b.build(x, rows=np.array([1, 0])), o[[1, 0]])
 
 
-def test_env_safety_objective_uses_the_predicted_approach():
-    """Two UAVs set on the head-on course above, 24 m apart (beyond the 15 m Warning zone): after
-    one 0.05 s step at the same velocities t* = 0.95 s and d* = 3 m, so the safety objective is
-    rho_prox (1 - 3 / 15) (1 - 0.95 / 2) = -10 x 0.42 = -4.2; with the distance-only Warning zone
-    (proximity_horizon_s = 0) it is 0."""
-    values = {}
-    for horizon in (2.0, 0.0):
-        over = ["scenario.num_uavs=2", "scenario.num_tbs=1", "train=smoke",
-                f"env.reward.proximity_horizon_s={horizon}"]
-        env = SwarmEnv(compose(over))
-        env.reset(seed=0)
-        start = np.array([[300.0, 500.0, 120.0], [324.0, 503.0, 120.0]])
-        env.swarm.set_state([0, 1], pos_m=start, vel_mps=VEL[:2], target_m=start + [[200.0, 0, 0], [-200.0, 0, 0]])
-        plus_x, minus_x = env.primitive_names.index("+x"), env.primitive_names.index("-x")
-        _, r_vec, terminated, _, _ = env.step(np.array([plus_x, minus_x]) * env.num_nodes + env.num_nodes - 1)
-        assert not terminated.any()
-        values[horizon] = r_vec[:, 2]
-    assert values[2.0] == pytest.approx([-4.2, -4.2], abs=0.15)
-    assert values[0.0] == pytest.approx([0.0, 0.0])
+def _head_on_env(*overrides):
+    """Two UAVs on the head-on course above, 24 m apart (beyond the 15 m Warning zone)."""
+    env = SwarmEnv(compose(["scenario.num_uavs=2", "scenario.num_tbs=1", "train=smoke", *overrides]))
+    env.reset(seed=0)
+    start = np.array([[300.0, 500.0, 120.0], [324.0, 503.0, 120.0]])
+    env.swarm.set_state([0, 1], pos_m=start, vel_mps=VEL[:2], target_m=start + [[200.0, 0, 0], [-200.0, 0, 0]])
+    return env
+
+
+def _step(env, first: str, second: str):
+    names = env.primitive_names
+    a = np.array([names.index(first), names.index(second)]) * env.num_nodes + env.num_nodes - 1
+    _, r_vec, terminated, _, _ = env.step(a)
+    assert not terminated.any()
+    return r_vec[:, 2]
+
+
+def test_state_term_feels_the_predicted_approach_before_the_warning_zone():
+    """proximity_horizon_s = 2 s: after one 0.05 s step at the same velocities t* = 0.95 s and
+    d* = 3 m, so the Warning-zone term is -10 (1 - 3 / 15)(1 - 0.95 / 2) = -4.2; with the distance
+    now (proximity_horizon_s = 0) it is 0 at 22.8 m."""
+    off = "env.reward.approach_penalty=0"
+    early = _step(_head_on_env(off, "env.reward.proximity_horizon_s=2.0"), "+x", "-x")
+    assert early == pytest.approx([-4.2, -4.2], abs=0.15)
+    assert _step(_head_on_env(off, "env.reward.proximity_horizon_s=0.0"), "+x", "-x") == pytest.approx([0, 0])
+
+
+def test_action_term_prices_the_chosen_primitive_at_once():
+    """Default safety objective (Warning zone at the distance now: 0 at 22.8 m). Holding course
+    (+x at 12 m/s, the velocity now): t* = 1 s, d* = 3 m, danger (1 - 3 / 15)(1 - 1 / 2) = 0.4,
+    -30 x 0.4 = -12. Turning back (-x, the neighbour's velocity): no closing, 0. Hovering: the
+    neighbour closes at 12 m/s, t* = 24 / 12 = 2 s = T_h, urgency 0."""
+    r = _step(_head_on_env(), "+x", "-x")
+    assert r == pytest.approx([-12.0, -12.0], rel=1e-6)
+    # UAV 0 turns back; UAV 1 holds its course at UAV 0, which still flies +x now: t* = 1 s, d* = 3 m
+    assert _step(_head_on_env(), "-x", "-x") == pytest.approx([0.0, -12.0], abs=1e-6)
+    assert _step(_head_on_env(), "hover", "+x") == pytest.approx([0.0, 0.0], abs=1e-9)
+    off = _step(_head_on_env("env.reward.approach_closing_only=false"), "-x", "-x")
+    assert off[0] == pytest.approx(0.0)  # t* = 0, d* = 24.2 m: beyond the reach either way

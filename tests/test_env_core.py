@@ -78,12 +78,13 @@ def test_separation_terminates_exactly_the_two_and_respawns():
         obs, r, te, tr, info = env.step(np.zeros(M, dtype=np.int64))
     obs, r, te, tr, info = env.step(a)
     assert te.tolist() == [False, True, False, True, False] and not tr.any()
-    # safety: rho_crash plus -30 x the danger of the chosen primitive's closest approach from s (2 s
-    # horizon, reach 3 d_safe = 15 m). UAV 1 commands +x (10 m/s) at UAV 3 hovering 5.4 m ahead:
-    # t* = 0.54 s, d* = 0, danger (1 - 0 / 15)(1 - 0.54 / 2); UAV 3 hovers, UAV 1 was at rest: t* = 0,
-    # d* = 5.4 m, danger 1 - 5.4 / 15. The others are far apart.
-    assert r[1, 2] == pytest.approx(-100.0 - 30.0 * (1.0 - 0.54 / 2.0), rel=1e-5)
-    assert r[3, 2] == pytest.approx(-100.0 - 30.0 * (1.0 - 5.4 / 15.0), rel=1e-5)
+    # safety: rho_crash, the Warning-zone penalty -10 (1 - 4.9 m / 15 m) at s', and -30 x the danger
+    # of the chosen primitive's closest approach from s (2 s, reach 3 d_safe = 15 m): UAV 1 commands
+    # +x (10 m/s) at UAV 3 hovering 5.4 m ahead, t* = 0.54 s, d* = 0, danger (1 - 0)(1 - 0.54 / 2);
+    # UAV 3 hovers and closes on nobody: no approach term. The others are far apart.
+    warning = -10.0 * (1.0 - 4.9 / 15.0)
+    assert r[1, 2] == pytest.approx(-100.0 + warning - 30.0 * (1.0 - 0.54 / 2.0), rel=1e-5)
+    assert r[3, 2] == pytest.approx(-100.0 + warning, rel=1e-5)
     assert (r[[0, 2, 4], 2] == 0).all()
     assert sorted(e["uav"] for e in info["episodes"]) == [1, 3]
     for e in info["episodes"]:
