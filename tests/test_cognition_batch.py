@@ -290,7 +290,7 @@ def test_fast_prompts_equal_the_reference(monkeypatch):
     # the bodies the transcript writes without escaping: the prompts after the role line, plain
     assert [EDGE_ROLE + "\n" + s for s in bodies] == fast and all(is_plain(s) for s in bodies)
     enc = BatchEncoder(EDGE_ROLE + "\n", m)
-    assert enc.prompt_groups(None, bodies) == enc.prompt_groups(fast)
+    assert _joined(enc.prompt_groups(None, bodies)) == _joined(enc.prompt_groups(fast))
     # a node name that JSON must escape: no bodies (the prompts are escaped as usual)
     names = list(snap["node_names"])
     names[int(env.serving[0])] = 'TBS "north"'
@@ -307,8 +307,14 @@ def test_fast_prompts_equal_the_reference(monkeypatch):
     "",
 ])
 def test_prompt_groups_equal_json_and_sha256(prompt):
-    (group,) = BatchEncoder(EDGE_ROLE + "\n", 1).prompt_groups([prompt])
+    (group,) = _joined(BatchEncoder(EDGE_ROLE + "\n", 1).prompt_groups([prompt]))
     assert group == _prompt_group(prompt)
+
+
+def _joined(groups) -> list[bytes]:
+    """Each prompt's group from the pieces of :meth:`BatchEncoder.prompt_groups`."""
+    opening, texts, middle, digests = groups
+    return [opening + t + middle + d + b'"' for t, d in zip(texts, digests)]
 
 
 def _prompt_group(prompt: str) -> bytes:
@@ -328,7 +334,7 @@ def test_plain_bodies_encode_as_json_without_escaping(text, plain):
     """:func:`is_plain` admits only text whose JSON is itself with ``\\n`` for newlines."""
     assert is_plain(text) is plain
     if plain:
-        (group,) = BatchEncoder(EDGE_ROLE + "\n", 1).prompt_groups(None, [text])
+        (group,) = _joined(BatchEncoder(EDGE_ROLE + "\n", 1).prompt_groups(None, [text]))
         assert group == _prompt_group(EDGE_ROLE + "\n" + text)
 
 

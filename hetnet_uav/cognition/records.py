@@ -15,6 +15,7 @@ import hashlib
 import json
 import math
 from binascii import hexlify
+from itertools import chain, repeat
 from json.encoder import encode_basestring
 from typing import Optional, Sequence
 
@@ -103,58 +104,60 @@ class BatchEncoder:
         # the prompt field up to the role line's end (no closing quote: the body follows)
         self._role_json = b'"prompt": ' + encode_basestring(role_line)[:-1].encode("utf-8")
         self._who = [self._caller(u) for u in range(int(num_callers))]
+        self._head: tuple = (None, b"")  # ((session, reset), the line's first group)
 
     @staticmethod
     def _caller(u: int) -> bytes:
         return _pairs({"caller": u, "caller_name": "HAPS" if u < 0 else f"UAV-{u}"}) + b", "
 
-    def prompt_groups(self, prompts: Sequence[str], bodies: Optional[Sequence[str]] = None) -> list[bytes]:
-        """``"prompt": ..., "prompt_sha256": ...`` of each prompt. ``bodies``: each prompt after
-        :attr:`role_line`, printable ASCII without ``"`` and ``\\`` (:func:`.prompts.is_plain`),
-        whose JSON is itself with ``\\n`` for each newline: no escaping pass, and the role line's
-        SHA-256 state is reused."""
+    def prompt_groups(self, prompts: Sequence[str], bodies: Optional[Sequence[str]] = None) -> tuple:
+        """The ``"prompt": ..., "prompt_sha256": ...`` group of each prompt in pieces ``(open,
+        texts, middle, digests)``: prompt j's group is ``open + texts[j] + middle + digests[j] + '"'``.
+        ``bodies``: each prompt after :attr:`role_line`, printable ASCII without ``"`` and ``\\``
+        (:func:`.prompts.is_plain`), whose JSON is itself with ``\\n`` for each newline: no escaping
+        pass, and the SHA-256 goes on from the role line's state."""
         if bodies is None:
-            return [_pairs({"prompt": p, "prompt_sha256": prompt_hash(p)}) for p in prompts]
-        out, head, sha_copy = [], self._role_json, self._role_sha.copy
+            return (b'"prompt": ', [json_str(p).encode("utf-8") for p in prompts], b', "prompt_sha256": "',
+                    [prompt_hash(p).encode("ascii") for p in prompts])
+        texts, digests, sha_copy = [], [], self._role_sha.copy
         for body in bodies:
             raw = body.encode("ascii")
             h = sha_copy()
             h.update(raw)
-            out.append(b"".join((head, raw.replace(b"\n", b"\\n"), b'", "prompt_sha256": "',
-                                 hexlify(h.digest()), b'"')))
-        return out
+            texts.append(raw.replace(b"\n", b"\\n"))
+            digests.append(hexlify(h.digest()))
+        return self._role_json, texts, b'", "prompt_sha256": "', digests
 
-    def lines(self, session: str, reset: int, callers: Sequence[int], prompt_groups: Sequence[bytes],
+    def lines(self, session: str, reset: int, callers: Sequence[int], prompt_groups: tuple,
               request_step: int, step: int, sim_time_s: float, wall_latency_s: float, dt_s: float, backend,
               answers: Sequence[tuple], answer_of: Sequence[int], discarded: Sequence[bool]) -> list[bytes]:
         """The lines (as chunks: their concatenation is the lines) of calls ``j`` with caller
-        ``callers[j]``, prompt ``prompt_groups[j]``, discarded or applied at ``step``, and the
-        answer ``answers[answer_of[j]] = (completion, outcome, parsed)`` (equal answers share one)."""
-        head = b"{" + _pairs({"session": session, "reset": reset, "tier": "edge"}) + b", "
+        ``callers[j]``, prompt ``j`` of :meth:`prompt_groups`, discarded or applied at ``step``, and
+        the answer ``answers[answer_of[j]] = (completion, outcome, parsed)`` (equal answers share one)."""
+        if self._head[0] != (session, reset):
+            self._head = ((session, reset), b"{" + _pairs({"session": session, "reset": reset, "tier": "edge"})
+                          + b", ")
         when = {"sim_time_s": round(float(sim_time_s), 9), "request_step": request_step,
                 "resolved_step": step}
         mid = {False: _pairs({**when, "applied_step": step}) + b", ",
                True: _pairs({**when, "applied_step": None}) + b", "}
         sim_latency = round(float((step - request_step) * dt_s), 9)
-        rest = {"wall_latency_s": round(float(wall_latency_s), 6)}
-        tails: dict = {}  # (answer, discarded) -> the line's end
+        model = {"backend": getattr(backend, "name", None), "model": getattr(backend, "model", None)}
 
-        def tail(k: int, disc: bool) -> bytes:
+        def tail(k: int, disc: bool) -> bytes:  # from the answer to the line's end
             c, outcome, parsed = answers[k]
-            if disc:
-                outcome, parsed = None, None
-            fields = {"answer": c.text, "error": c.error, "parsed": None if parsed is None else list(parsed),
-                      "outcome": "discarded" if disc else outcome,
-                      "failure": parsed is None and not disc, **rest,
-                      "sim_latency_s": None if disc else sim_latency,
-                      "backend": getattr(backend, "name", None), "model": getattr(backend, "model", None),
-                      "attempts": c.attempts}
-            return b", " + _pairs(fields) + b"}\n"
+            fields = {"answer": c.text, "error": c.error,
+                      "parsed": None if disc or parsed is None else list(parsed),
+                      "outcome": "discarded" if disc else outcome, "failure": parsed is None and not disc,
+                      "wall_latency_s": round(float(wall_latency_s), 6),
+                      "sim_latency_s": None if disc else sim_latency, **model, "attempts": c.attempts}
+            return b'", ' + _pairs(fields) + b"}\n"
 
-        who, n_who, out = self._who, len(self._who), []
-        for u, prompt, k, disc in zip(callers, prompt_groups, answer_of, discarded):
-            t = tails.get((k, disc))
-            if t is None:
-                t = tails[(k, disc)] = tail(k, disc)
-            out += (head, who[u] if 0 <= u < n_who else self._caller(u), mid[disc], prompt, t)
-        return out
+        ends = {key: tail(*key) for key in set(zip(answer_of, discarded))}
+        who, n_who = self._who, len(self._who)
+        opening, texts, middle, digests = prompt_groups
+        n = len(callers)
+        columns = (repeat(self._head[1], n), [who[u] if 0 <= u < n_who else self._caller(u) for u in callers],
+                   [mid[d] for d in discarded], repeat(opening, n), texts, repeat(middle, n), digests,
+                   [ends[key] for key in zip(answer_of, discarded)])
+        return list(chain.from_iterable(zip(*columns)))  # line j: the j-th chunk of each column

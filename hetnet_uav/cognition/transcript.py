@@ -1,6 +1,8 @@
 """``llm_transcript.jsonl``: one JSON object per LLM call, written when the call's fate in
 the simulation is decided (applied, failed, dropped, discarded) and flushed at the end of that
-step. The records and their encoding: :mod:`.records`.
+step; the records of a step that only discarded calls (flights that ended between ticks) are
+flushed with the next step's, at most T_LLM later, or a checkpoint's
+:meth:`TranscriptWriter.position`. The records and their encoding: :mod:`.records`.
 
 Fields: ``session`` (id of the wrapper that wrote it: train and eval append to one file),
 ``reset`` (env resets of that wrapper before the call), ``tier`` (edge | haps), ``caller``

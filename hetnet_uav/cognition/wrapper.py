@@ -111,7 +111,7 @@ class CognitiveSwarmEnv:
                                      "discarded", "edge_applied", "haps_applied", "edge_skipped",
                                      "haps_skipped"), 0)
         self.cognition_wall_s = 0.0  # wall time spent in this wrapper outside env.step
-        self._flushed_count = 0
+        self._flushed_count = self._unflushed_discards = 0
         # the α feature of the observation, patched when an answer lands (see module doc)
         slices = getattr(getattr(env, "obs_builder", None), "slices", None)
         self._alpha_slice = slices.get("weights") if isinstance(slices, dict) else None
@@ -273,6 +273,7 @@ class CognitiveSwarmEnv:
     def _ticks(self, step: int, ended: np.ndarray) -> dict:
         extra: dict[str, Any] = {"llm_edge_calls": 0, "llm_haps_calls": 0, "haps_macro_step": False}
         fails_before = self.totals["edge_failures"] + self.totals["haps_failures"]
+        discarded_before = self.totals["discarded"]
         if step % self.n_llm == 0:
             if step > 0 and self.edge_on:
                 # crashed flights closed their experience when they ended: no crash in these intervals
@@ -308,9 +309,12 @@ class CognitiveSwarmEnv:
                 self._apply_edge_batch(br)
         if self.haps_sched is not None:
             self._apply_haps(self.haps_sched.resolve(step))
-        if self.transcript.count != self._flushed_count:  # the step's records reach the file together
+        # the step's records reach the file together; discards alone (flights that ended between
+        # ticks) wait for the next flush, at most T_LLM later (a checkpoint's position() flushes)
+        self._unflushed_discards += self.totals["discarded"] - discarded_before
+        if self.transcript.count - self._flushed_count > self._unflushed_discards:
             self.transcript.flush()
-            self._flushed_count = self.transcript.count
+            self._flushed_count, self._unflushed_discards = self.transcript.count, 0
         extra["haps_macro_reward"] = self.haps_macro_reward
         extra["haps_directives"] = self.haps_directives
         self._refresh_quiet()
@@ -396,28 +400,21 @@ class CognitiveSwarmEnv:
                 k = kind[key] = len(answers)
                 answers.append((c, *self._edge_parse("apply", c)))
             answer_of.append(k)
-        ok_idx, ok_w, successes, fails = [], [], 0, []
-        for i, u, k, d in zip(pos, callers, answer_of, disc):
-            if d:
-                continue
-            c, outcome, parsed = answers[k]
-            if parsed is None:
-                r = Resolution(b.ticket(i), c, "apply", step)
-                fails.append((r, outcome))
-                self._edge_failed(u, r, outcome)
-            else:
-                successes += 1
-                ok_idx.append(u)
-                ok_w.append(parsed)
-        n_disc = sum(disc)
-        self.totals["discarded"] += n_disc
-        self.edge_breaker.record_resolved(successes, fails)
-        if n_disc < len(pos):
-            applied = [u for u, d in zip(callers, disc) if not d]
+        live = [j for j, d in enumerate(disc) if not d]  # the others' flights ended: discarded
+        ok = [j for j in live if answers[answer_of[j]][2] is not None]
+        fails = []
+        for j in (j for j in live if answers[answer_of[j]][2] is None):
+            c, outcome, _ = answers[answer_of[j]]
+            fails.append((Resolution(b.ticket(pos[j]), c, "apply", step), outcome))
+            self._edge_failed(callers[j], fails[-1][0], outcome)
+        self.totals["discarded"] += len(pos) - len(live)
+        self.edge_breaker.record_resolved(len(ok), fails)
+        if live:
+            applied = [callers[j] for j in live]
             np.add.at(self.flight_latency_sum_s, applied, (step - b.request_step) * self.dt_s)
             np.add.at(self.flight_latency_n, applied, 1)
         self._record_batch(b, step, pos, callers, answers, answer_of, disc)
-        self._apply_weights(ok_idx, ok_w)
+        self._apply_weights([callers[j] for j in ok], [answers[answer_of[j]][2] for j in ok])
 
     def _record_batch(self, b, step: int, pos: list, callers: list, answers: list, answer_of: list,
                       disc: list) -> None:

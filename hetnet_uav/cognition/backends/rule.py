@@ -14,7 +14,7 @@ from operator import methodcaller
 
 import numpy as np
 
-from ..prompts import DIRECTIVES, format_weights
+from ..prompts import format_weights
 from .base import Completion, LLMBackend, PrefixedTexts, Request, RequestBatch
 
 # the state line: its three descriptors (target, neighbour zone or none in range, link), and the
@@ -65,6 +65,11 @@ def _examples_line(prompt: str) -> str:
     return prompt[start:] if end < 0 else prompt[start:end]
 
 
+def _start_key(m):
+    """The cache key of a prompt whose state line starts it (``m``: the match there, or None)."""
+    return None if m is None else _KEY(m)
+
+
 class RuleEdgeBackend(LLMBackend):
     """Rule-based stand-in for the edge LLM: the table weights of the prompt's three state
     descriptors, blended as ``(1 - β) w_table + β mean(w_examples)`` (β = ``example_blend``) with
@@ -85,9 +90,10 @@ class RuleEdgeBackend(LLMBackend):
         # (target, neighbour or None, link, examples line) -> one shared (frozen) Completion
         self._answer_to = lru_cache(maxsize=int(cache_size))(self._completion)
 
-
     def _completion(self, key: tuple) -> Completion:
         target, neighbour, link, examples = key
+        if target is None:
+            return Completion(UNREADABLE)
         neighbour = neighbour or "Safe"  # no neighbour within sensing range
         w = tuple(float(x) for x in table_weights(neighbour, link, target))
         head = f"When Neighbor was {neighbour} and Link was {link}, optimal weights were ("
@@ -102,8 +108,10 @@ class RuleEdgeBackend(LLMBackend):
 
     @staticmethod
     def _key(prompt: str, m) -> tuple:
-        """The cache key of ``prompt`` whose state line matched ``m``: its descriptors and its
-        examples line, the first line starting with ``[Historical Example`` ("" when none)."""
+        """The cache key of ``prompt`` whose state line matched ``m`` (None: Nones, unreadable): its
+        descriptors and its examples line, the first line starting with ``[Historical Example``."""
+        if m is None:
+            return None, None, None, None
         key = _KEY(m)
         start = m.start()
         if key[3] is None or (start and (prompt.startswith(_EXAMPLES_HEAD)
@@ -111,15 +119,11 @@ class RuleEdgeBackend(LLMBackend):
             key = (*key[:3], _examples_line(prompt))  # not the line after the state, or not the first one
         return key
 
-    def _complete(self, prompt: str) -> Completion:
-        m = _STATE.search(prompt)
-        return Completion(UNREADABLE) if m is None else self._answer_to(self._key(prompt, m))
-
     def answer(self, prompt: str) -> str:
-        return self._complete(prompt).text
+        return self._answer_to(self._key(prompt, _STATE.search(prompt))).text
 
     def complete(self, request: Request) -> Completion:
-        return self._complete(request.prompt)
+        return self._answer_to(self._key(request.prompt, _STATE.search(request.prompt)))
 
     def complete_batch(self, requests) -> list[Completion]:
         """:meth:`complete` of every request; equal answers share one (immutable) ``Completion``.
@@ -129,17 +133,16 @@ class RuleEdgeBackend(LLMBackend):
         if isinstance(prompts, PrefixedTexts) and prompts.prefix.endswith("\n") and not any(
                 head in prompts.prefix for head in (_STATE_HEAD, _EXAMPLES_HEAD)):
             prompts = prompts.bodies
-        found = list(map(_STATE.search, prompts))
-        if not all(found):
-            return [self._complete(p) for p in prompts]
-        keys = list(map(_KEY, found))  # the usual layout: the per-call work in C (search, groups, cache)
-        for j in [j for j, (k, m) in enumerate(zip(keys, found)) if k[3] is None or m.start()]:
-            keys[j] = self._key(prompts[j], found[j])
+        # the usual layout, a state line first and the examples line next: the per-call work in C
+        # (match, groups, cache), each match freed at once (a tick's thousand would wake the GC)
+        keys = list(map(_start_key, map(_STATE.match, prompts)))
+        for j in [j for j, k in enumerate(keys) if k is None or k[3] is None]:  # any other layout
+            keys[j] = self._key(prompts[j], _STATE.search(prompts[j]))
         return list(map(self._answer_to, keys))
 
 
 class RuleHapsBackend(LLMBackend):
-    """Rule-based stand-in for the HAPS meta-controller LLM (see module doc)."""
+    """Rule-based stand-in for the HAPS meta-controller LLM (rules: docs/modeling/cognition.md)."""
 
     name = "rule"
 
@@ -173,14 +176,13 @@ class RuleHapsBackend(LLMBackend):
                     directive = "Offload"
                 elif haps_congested and not near[node]:
                     directive = "Recall"
-            assert directive in DIRECTIVES
             lines.append(f"Z{k}: {directive}")
         return "\n".join(lines)
 
     @staticmethod
     def _breach(loads: dict, zones: list, recall: bool = True) -> str:
-        """The ``breach`` rule (module doc): directives only where a quota is exceeded; without
-        ``recall`` the ``offload`` rule (never Recall)."""
+        """The ``breach`` rule: directives only where a quota is exceeded; without ``recall`` the
+        ``offload`` rule (never Recall)."""
         over = {name: n > q for name, (n, q) in loads.items()}
         room = {name: n < q for name, (n, q) in loads.items()}
         lines = []
