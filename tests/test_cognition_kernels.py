@@ -184,6 +184,12 @@ def test_compiled_stale_hits_equal_a_binary_search_by_hand():
         assert out[:n].tolist() == want and np.array_equal(stale, want_stale)
 
 
+def memory_numba_available() -> bool:
+    from hetnet_uav.cognition.kernels import memory_close_flights_kernel
+
+    return memory_close_flights_kernel is not None
+
+
 def test_close_flights_stores_the_time_averaged_alpha_and_the_outcome():
     """Three UAVs end their interval: UAV 0 after 4 steps (α summed to (2, 1, 1): mean (0.5, 0.25,
     0.25)), UAV 1 after 0 steps (the α in force), UAV 2 crashed; UAV 3 has no open experience."""
@@ -191,11 +197,16 @@ def test_close_flights_stores_the_time_averaged_alpha_and_the_outcome():
 
     for numba in (False, True):
         mem = FewShotMemory(4, 3, kin_dim=2, use_numba=numba)
+        assert mem.use_numba == (numba and memory_numba_available())
         mem.open(np.arange(3), np.ones((3, 2)), np.zeros(3), np.zeros(3), np.zeros(3))
         alpha_now = np.array([[0.9, 0.05, 0.05], [0.2, 0.1, 0.7], [0.3, 0.3, 0.4], [1.0, 0.0, 0.0]])
-        mem.close_flights(np.arange(4), np.array([-5.0, -20.0, 0.0, 1.0]),
-                          np.array([[2.0, 1.0, 1.0], [0.0, 0.0, 0.0], [0.6, 0.6, 0.8], [9.0, 9.0, 9.0]]),
-                          np.array([4, 0, 2, 7]), alpha_now, np.array([False, False, True, False]), -10.0)
+        sums = np.array([[-5.0, 2.0, 1.0, 1.0], [-20.0, 0.0, 0.0, 0.0], [0.0, 0.6, 0.6, 0.8],
+                         [1.0, 9.0, 9.0, 9.0]])
+        # the wrapper's layout: reward and α sums as strided columns of one array; intervals since
+        # steps 6, 10, 8, 3 closed at step 10 (4, 0, 2, 7 steps); UAVs in the order 2, 0, 1, 3
+        order = np.array([2, 0, 1, 3])
+        mem.close_flights(order, sums[:, 0], sums[:, 1:], np.array([6, 10, 8, 3]), 10, alpha_now,
+                          np.array([True, False, False, False]), -10.0)
         np.testing.assert_allclose(mem.weights[:3, 0], [[0.5, 0.25, 0.25], [0.2, 0.1, 0.7], [0.3, 0.3, 0.4]])
         np.testing.assert_allclose(mem.outcome[:3, 0], [-5.0, -20.0, 0.0])
         assert mem.valid[:, 0].tolist() == [True, True, True, False]

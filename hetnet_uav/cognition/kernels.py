@@ -73,8 +73,30 @@ def _memory_close(idx, outcome, crashed, weights, rho_thresh, open_slot,
         open_slot[u] = -1
 
 
+def _memory_close_flights(idx, reward_sum, alpha_sum, start, step, alpha_now, crashed, rho_thresh, open_slot,
+                          b_weights, b_outcome, b_success, b_valid, b_usable):  # pragma: no cover
+    """``FewShotMemory.close_flights``: :func:`_memory_close` of UAVs ``idx`` (unique) with the
+    weights ``alpha_sum[u] / (step - start[u])``, ``alpha_now[u]`` for an interval of no step
+    (per-UAV inputs (M, ...), read at ``idx``)."""
+    for r in range(idx.shape[0]):
+        u = idx[r]
+        s = open_slot[u]
+        if s < 0:
+            continue
+        n = step - start[u]
+        out = reward_sum[u]
+        b_outcome[u, s] = out
+        for d in range(3):
+            b_weights[u, s, d] = alpha_sum[u, d] / n if n > 0 else alpha_now[u, d]
+        ok = (not crashed[r]) and out >= rho_thresh
+        b_success[u, s] = b_usable[u, s] = ok
+        b_valid[u, s] = True
+        open_slot[u] = -1
+
+
 memory_open_kernel = njit(cache=True)(_memory_open) if njit is not None else None
 memory_close_kernel = njit(cache=True)(_memory_close) if njit is not None else None
+memory_close_flights_kernel = njit(cache=True)(_memory_close_flights) if njit is not None else None
 
 
 def _memory_knn(idx, q, kin, kin_sq, usable, slots, found):  # pragma: no cover

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernels import memory_close_kernel, memory_knn_kernel, memory_open_kernel
+from .kernels import memory_close_flights_kernel, memory_close_kernel, memory_knn_kernel, memory_open_kernel
 
 
 def _rows(a: np.ndarray, shape: tuple) -> np.ndarray:
@@ -144,18 +144,27 @@ class FewShotMemory:
         f["usable"][at] = success
         self._open_slot[idx] = -1
 
-    def close_flights(self, idx: np.ndarray, reward_sum: np.ndarray, alpha_sum: np.ndarray, steps: np.ndarray,
-                      alpha_now: np.ndarray, crashed: np.ndarray, rho_thresh: float) -> None:
-        """:meth:`close` at the end of the reflection intervals of UAVs ``idx`` (k,) (a tick, or
-        their flights ended): ``reward_sum`` (k,) the scalarized reward summed over the interval,
-        ``alpha_sum`` (k, 3) α summed over its ``steps`` (k,) control steps; the weights used are
-        their time-average, or ``alpha_now`` (k, 3), the α in force, for an interval of no step."""
-        steps = np.asarray(steps)
-        weights = np.asarray(alpha_sum, dtype=float) / np.maximum(steps, 1)[:, None]
+    def close_flights(self, idx: np.ndarray, reward_sum: np.ndarray, alpha_sum: np.ndarray, start: np.ndarray,
+                      step: int, alpha_now: np.ndarray, crashed: np.ndarray, rho_thresh: float) -> None:
+        """:meth:`close` at ``step``, the end of the reflection intervals of UAVs ``idx`` (k,) (a
+        tick, or their flights ended), from per-UAV interval sums read at ``idx``: ``reward_sum``
+        (M,) the scalarized reward summed over the interval, ``alpha_sum`` (M, 3) α summed over its
+        steps since ``start`` (M,); the weights used are their time-average, or ``alpha_now`` (M, 3),
+        the α in force, for an interval of no step. ``crashed`` (k,)."""
+        idx = np.asarray(idx, dtype=np.int64)
+        if self.use_numba:  # one compiled call instead of ~10 small array operations (same numbers)
+            memory_close_flights_kernel(
+                idx, reward_sum, alpha_sum, start, int(step), np.asarray(alpha_now, dtype=float),
+                np.asarray(crashed, dtype=bool), float(rho_thresh), self._open_slot,
+                self.weights, self.outcome, self.success, self.valid, self.usable,
+            )
+            return
+        steps = step - np.asarray(start)[idx]
+        weights = np.asarray(alpha_sum, dtype=float)[idx] / np.maximum(steps, 1)[:, None]
         empty = steps <= 0
         if empty.any():
-            weights[empty] = np.asarray(alpha_now, dtype=float)[empty]
-        self.close(idx, reward_sum, crashed, weights, rho_thresh)
+            weights[empty] = np.asarray(alpha_now, dtype=float)[idx][empty]
+        self.close(idx, np.asarray(reward_sum)[idx], crashed, weights, rho_thresh)
 
     #: arrays of :meth:`state_dict` (the ring buffers and their write counters)
     STATE_ARRAYS = ("kin", "kin_sq", "neighbour_zone", "link_state", "target_state", "weights", "outcome",

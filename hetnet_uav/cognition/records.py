@@ -139,8 +139,6 @@ class BatchEncoder:
                           + b", ")
         when = {"sim_time_s": round(float(sim_time_s), 9), "request_step": request_step,
                 "resolved_step": step}
-        mid = {False: _pairs({**when, "applied_step": step}) + b", ",
-               True: _pairs({**when, "applied_step": None}) + b", "}
         sim_latency = round(float((step - request_step) * dt_s), 9)
         model = {"backend": getattr(backend, "name", None), "model": getattr(backend, "model", None)}
 
@@ -153,11 +151,27 @@ class BatchEncoder:
                       "sim_latency_s": None if disc else sim_latency, **model, "attempts": c.attempts}
             return b'", ' + _pairs(fields) + b"}\n"
 
-        ends = {key: tail(*key) for key in set(zip(answer_of, discarded))}
-        who, n_who = self._who, len(self._who)
+        n, who, n_who = len(callers), self._who, len(self._who)
+        n_discarded = sum(discarded)
+        # the groups that depend on the answer (per distinct answer: few) and on the fate
+        if n_discarded < n:
+            applied_mid = _pairs({**when, "applied_step": step}) + b", "
+            applied_end = [tail(k, False) for k in range(len(answers))]
+        if n_discarded:
+            discarded_mid = _pairs({**when, "applied_step": None}) + b", "
+            discarded_end = [tail(k, True) for k in range(len(answers))]
+        if n_discarded == 0:  # the usual resolution: every call applied
+            ends, mids = [applied_end[k] for k in answer_of], repeat(applied_mid, n)
+        elif n_discarded == n:  # flights that ended with their calls outstanding
+            ends, mids = [discarded_end[k] for k in answer_of], repeat(discarded_mid, n)
+        else:
+            ends = [discarded_end[k] if d else applied_end[k] for k, d in zip(answer_of, discarded)]
+            mids = [discarded_mid if d else applied_mid for d in discarded]
+        if n and min(callers) >= 0 and max(callers) < n_who:
+            whos = [who[u] for u in callers]
+        else:
+            whos = [who[u] if 0 <= u < n_who else self._caller(u) for u in callers]
         opening, texts, middle, digests = prompt_groups
-        n = len(callers)
-        columns = (repeat(self._head[1], n), [who[u] if 0 <= u < n_who else self._caller(u) for u in callers],
-                   [mid[d] for d in discarded], repeat(opening, n), texts, repeat(middle, n), digests,
-                   [ends[key] for key in zip(answer_of, discarded)])
+        columns = (repeat(self._head[1], n), whos, mids, repeat(opening, n), texts, repeat(middle, n), digests,
+                   ends)
         return list(chain.from_iterable(zip(*columns)))  # line j: the j-th chunk of each column

@@ -90,17 +90,18 @@ class CognitiveSwarmEnv:
                                            segment_bytes=int(segment_mb * 2**20), background=True)
         m = self.num_uavs
         # per-flight LLM counters (emitted with the finished UAV-episode)
-        self.flight_calls = np.zeros(m, dtype=np.int64)
-        self.flight_failures = np.zeros(m, dtype=np.int64)
-        self.flight_latency_sum_s = np.zeros(m)
-        self.flight_latency_n = np.zeros(m, dtype=np.int64)
+        # per-flight LLM counters (emitted with the finished UAV-episode), columns of one array so
+        # that a flight's end zeroes its row at once: calls, failures, latency sum [s], answered calls
+        self._flight = np.zeros((m, 4))
+        self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n = self._flight.T
         # interval sums since the last edge tick
-        self._int_reward = np.zeros(m)
-        self._int_alpha = np.zeros((m, 3))
+        self._interval = np.zeros((m, 4))  # scalarized reward, α (3)
+        self._int_reward, self._int_alpha = self._interval[:, 0], self._interval[:, 1:]
         self._int_start = np.zeros(m, dtype=np.int64)  # step the slot's interval sums started
         self._have_interval = np.zeros(m, dtype=bool)
         self._everyone = np.arange(m)
         self._batch_lines = BatchEncoder(EDGE_ROLE_LINE, m)  # the records of batched edge calls
+        self._prompts_of: dict[int, tuple] = {}  # request step -> its batch's prompt fields (records)
         self._no_crash = np.zeros(m, dtype=bool)
         self._no_crash.flags.writeable = False
         self._haps_reward_sum, self._haps_reward_n = 0.0, 0
@@ -175,10 +176,10 @@ class CognitiveSwarmEnv:
                     r.status = "discarded"
                     self._record(r, None, None)
         m = self.num_uavs
-        for arr in (self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n,
-                    self._int_reward, self._int_alpha, self._int_start, self._have_interval):
+        for arr in (self._flight, self._interval, self._int_start, self._have_interval):
             arr[...] = 0
         self.edge.memory.abandon_open()
+        self._prompts_of.clear()
         self._resets += 1
         self._haps_reward_sum, self._haps_reward_n = 0.0, 0
         self.haps_macro_reward = math.nan
@@ -213,6 +214,11 @@ class CognitiveSwarmEnv:
             ended = self._no_crash  # all False (read-only)
         if self._quiet_step(step):  # 19 of 20 steps: the info keys are the defaults
             info.update(self._quiet_extra)
+        elif self._discards_only(step):  # flights ended with calls outstanding, nothing else to decide
+            for br in self.edge_sched.resolve_batches(step):
+                self._apply_edge_batch(br)  # their records, flushed with the next step that decides more
+            self._unflushed_discards = self.transcript.count - self._flushed_count
+            info.update(self._quiet_extra)  # no call, tick or failure: what _ticks would return
         else:
             info.update(self._ticks(step, ended))
         if self._applied_idx:
@@ -233,16 +239,14 @@ class CognitiveSwarmEnv:
             self.edge_sched.discard(idx)
         if self.edge_on:
             self._close_intervals(idx, crashed, step)
-        for arr in (self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n,
-                    self._int_reward, self._int_alpha, self._have_interval):
+        for arr in (self._flight, self._interval, self._have_interval):
             arr[idx] = 0
         self._int_start[idx] = step
 
     def _close_intervals(self, idx, crashed: np.ndarray, step: int) -> None:
         """The edge agents' open experiences of slots ``idx`` end at ``step`` (a tick, or their flights)."""
-        self.edge.memory.close_flights(idx, self._int_reward[idx], self._int_alpha[idx],
-                                       step - self._int_start[idx], np.asarray(self.env.weights)[idx],
-                                       crashed, self.edge.rho_thresh)
+        self.edge.memory.close_flights(idx, self._int_reward, self._int_alpha, self._int_start, step,
+                                       self.env.weights, crashed, self.edge.rho_thresh)
 
     def _patch_obs(self, obs) -> None:
         """Write newly applied weights into the α feature of the observation just returned."""
@@ -257,6 +261,12 @@ class CognitiveSwarmEnv:
         return (step % self.n_llm != 0 and step % self.n_haps != 0
                 and not (self.edge_sched is not None and self.edge_sched.has_work(step))
                 and not (self.haps_sched is not None and self.haps_sched.has_work(step)))
+
+    def _discards_only(self, step: int) -> bool:
+        """At ``step`` the tick pass would only discard batched calls of ended flights."""
+        return (self.edge_sched is not None and step % self.n_llm != 0 and step % self.n_haps != 0
+                and not (self.haps_sched is not None and self.haps_sched.has_work(step))
+                and self.edge_sched.stale_batches_only(step))
 
     def _set_directives(self, codes) -> None:
         d = np.array(codes, dtype=np.int64)
@@ -281,8 +291,7 @@ class CognitiveSwarmEnv:
                 self._have_interval = ~np.asarray(ended, dtype=bool) & (step - self._int_start >= self.n_llm)
             if self.edge_on:
                 extra["llm_edge_calls"] = self._edge_tick(step)
-            self._int_reward[:] = 0.0
-            self._int_alpha[:] = 0.0
+            self._interval[:] = 0.0
             self._int_start[:] = step
         if step % self.n_haps == 0:
             extra["haps_macro_step"] = True
@@ -336,6 +345,8 @@ class CognitiveSwarmEnv:
         reqs = RequestBatch("edge", send_idx.tolist(), tick.prompts[:n_send], step * self.dt_s, bodies=bodies)
         if self.batch_calls and self.edge_sched.batchable:
             self.edge_sched.submit_batch(reqs, step)
+            if not self.transcript.keep:  # the records' prompt fields, made while the prompts are in cache
+                self._prompts_of[step] = self._prompt_groups(reqs)
         else:
             self.edge_sched.submit(list(reqs), step)
         self.flight_calls[send_idx] += 1
@@ -355,7 +366,8 @@ class CognitiveSwarmEnv:
         self.totals["edge_failures"] += 1
         self._warn_failure("edge", r, outcome)
 
-    def _apply_weights(self, idx: list, weights: list) -> None:
+    def _apply_weights(self, idx: list, weights) -> None:
+        """Weights (k, 3) to UAVs ``idx`` (k,), on the simplex (parsed)."""
         if idx:
             self._write_parsed_weights(np.asarray(weights), np.asarray(idx, dtype=np.int64))
             self._applied_idx.extend(idx)
@@ -391,30 +403,46 @@ class CognitiveSwarmEnv:
         b, step = br.batch, br.step
         pos, disc = br.pos.tolist(), br.discarded.tolist()
         callers = [b.requests.callers[i] for i in pos]
-        answers, answer_of, kind = [], [], {}  # distinct (completion, outcome, parsed); each call's
-        for i in pos:
-            c = b.completions[i]
-            key = (c.text, c.error, c.attempts)
-            k = kind.get(key)
-            if k is None:
-                k = kind[key] = len(answers)
-                answers.append((c, *self._edge_parse("apply", c)))
-            answer_of.append(k)
+        comps = [b.completions[i] for i in pos]
+        # equal answers are parsed and encoded once: the distinct completion objects (a backend
+        # shares them; C-fast by identity), then those by content
+        row, by_content, distinct = {}, {}, []
+        for key, c in {id(c): c for c in comps}.items():
+            content = (c.text, c.error, c.attempts)
+            if content not in by_content:
+                by_content[content] = len(distinct)
+                distinct.append(c)
+            row[key] = by_content[content]
+        answer_of = [row[id(c)] for c in comps]
+        if all(disc):  # flights that ended with their calls outstanding: the records only
+            self.totals["discarded"] += len(pos)
+            self._record_batch(b, step, pos, callers, [(c, None, None) for c in distinct], answer_of, disc)
+            return
+        answers = [(c, *self._edge_parse("apply", c)) for c in distinct]  # (completion, outcome, parsed)
+        good = [parsed is not None for _, _, parsed in answers]
         live = [j for j, d in enumerate(disc) if not d]  # the others' flights ended: discarded
-        ok = [j for j in live if answers[answer_of[j]][2] is not None]
+        ok = [j for j in live if good[answer_of[j]]]
         fails = []
-        for j in (j for j in live if answers[answer_of[j]][2] is None):
+        for j in (j for j in live if not good[answer_of[j]]):
             c, outcome, _ = answers[answer_of[j]]
             fails.append((Resolution(b.ticket(pos[j]), c, "apply", step), outcome))
             self._edge_failed(callers[j], fails[-1][0], outcome)
         self.totals["discarded"] += len(pos) - len(live)
         self.edge_breaker.record_resolved(len(ok), fails)
-        if live:
-            applied = [callers[j] for j in live]
-            np.add.at(self.flight_latency_sum_s, applied, (step - b.request_step) * self.dt_s)
-            np.add.at(self.flight_latency_n, applied, 1)
+        if live:  # a batch holds one call per UAV: its callers are distinct
+            applied = np.asarray([callers[j] for j in live], dtype=np.int64)
+            self.flight_latency_sum_s[applied] += (step - b.request_step) * self.dt_s
+            self.flight_latency_n[applied] += 1
         self._record_batch(b, step, pos, callers, answers, answer_of, disc)
-        self._apply_weights([callers[j] for j in ok], [answers[answer_of[j]][2] for j in ok])
+        if ok:  # the distinct weights, one row per call
+            weights = np.asarray([parsed if parsed is not None else (0.0, 0.0, 0.0) for _, _, parsed in answers])
+            self._apply_weights([callers[j] for j in ok], weights[[answer_of[j] for j in ok]])
+
+    def _prompt_groups(self, reqs: RequestBatch) -> tuple:
+        """:meth:`.records.BatchEncoder.prompt_groups` of a batch's requests."""
+        if reqs.bodies is None:
+            return self._batch_lines.prompt_groups(reqs.prompts)
+        return self._batch_lines.prompt_groups(None, reqs.bodies)
 
     def _record_batch(self, b, step: int, pos: list, callers: list, answers: list, answer_of: list,
                       disc: list) -> None:
@@ -426,11 +454,10 @@ class CognitiveSwarmEnv:
                 self._record(Resolution(t, t.completion, "discarded" if d else "apply", step),
                              None if d else outcome, None if d else parsed)
             return
-        bodies = b.requests.bodies
-        if bodies is None:
-            groups = self._batch_lines.prompt_groups([b.requests.prompts[i] for i in pos])
-        else:
-            groups = self._batch_lines.prompt_groups(None, [bodies[i] for i in pos])
+        opening, texts, middle, digests = self._prompts_of.get(b.request_step) or self._prompt_groups(b.requests)
+        groups = opening, [texts[i] for i in pos], middle, [digests[i] for i in pos]
+        if not b.n_open:  # the batch's last calls
+            self._prompts_of.pop(b.request_step, None)
         lines = self._batch_lines.lines(self.session, self._resets, callers, groups, b.request_step, step,
                                         b.requests.sim_time_s, b.wall_latency_s, self.dt_s, self.edge_backend,
                                         answers, answer_of, disc)
