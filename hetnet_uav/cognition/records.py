@@ -128,6 +128,12 @@ class BatchEncoder:
             digests.append(hexlify(h.digest()))
         return self._role_json, texts, b'", "prompt_sha256": "', digests
 
+    def prompt_groups_of(self, requests) -> tuple:
+        """:meth:`prompt_groups` of a :class:`.backends.base.RequestBatch` (its bodies when it has them)."""
+        if requests.bodies is None:
+            return self.prompt_groups(requests.prompts)
+        return self.prompt_groups(None, requests.bodies)
+
     def lines(self, session: str, reset: int, callers: Sequence[int], prompt_groups: tuple,
               request_step: int, step: int, sim_time_s: float, wall_latency_s: float, dt_s: float, backend,
               answers: Sequence[tuple], answer_of: Sequence[int], discarded: Sequence[bool]) -> list[bytes]:
@@ -135,8 +141,8 @@ class BatchEncoder:
         ``callers[j]``, prompt ``j`` of :meth:`prompt_groups`, discarded or applied at ``step``, and
         the answer ``answers[answer_of[j]] = (completion, outcome, parsed)`` (equal answers share one)."""
         if self._head[0] != (session, reset):
-            self._head = ((session, reset), b"{" + _pairs({"session": session, "reset": reset, "tier": "edge"})
-                          + b", ")
+            head = _pairs({"session": session, "reset": reset, "tier": "edge"})
+            self._head = ((session, reset), b"{" + head + b", ")
         when = {"sim_time_s": round(float(sim_time_s), 9), "request_step": request_step,
                 "resolved_step": step}
         sim_latency = round(float((step - request_step) * dt_s), 9)
@@ -172,6 +178,6 @@ class BatchEncoder:
         else:
             whos = [who[u] if 0 <= u < n_who else self._caller(u) for u in callers]
         opening, texts, middle, digests = prompt_groups
-        columns = (repeat(self._head[1], n), whos, mids, repeat(opening, n), texts, repeat(middle, n), digests,
-                   ends)
+        columns = (repeat(self._head[1], n), whos, mids, repeat(opening, n), texts, repeat(middle, n),
+                   digests, ends)
         return list(chain.from_iterable(zip(*columns)))  # line j: the j-th chunk of each column

@@ -1,24 +1,16 @@
 """``CognitiveSwarmEnv``: the two LLM tiers around a ``SwarmEnv`` (same array API).
 
-Per control step (T_fast): the wrapped env steps; interval sums (scalarized reward, α,
-crash) advance; at T_LLM ticks the edge agents of the triggered UAVs are prompted and at
-T_HAPS ticks the HAPS controller — all prompts of a tick go out at once; answers whose time
-has come (see :mod:`.scheduler`) are parsed and applied with ``env.set_parsed_weights`` /
-``env.apply_haps_directive``. Applied after the step that reaches step k + n, so the
-transition starting at k + n is the first one they govern (``info["alpha"]`` of the env
-shows it). The env built the observation returned at step k + n before the answer was
-applied; when the env exposes its layout (``env.obs_builder.slices["weights"]``) the wrapper
-writes the new α into that observation, so the policy sees the weights that govern its
-next reward; otherwise that one observation shows the old α.
-
-It reads only ``env.snapshot()``, ``env.meta_observation()`` and the step infos. Finished
-UAV-episode dicts gain ``llm_calls``, ``llm_failures``, ``llm_mean_latency_s`` (mean
-simulated latency of the flight's answered calls, None without any); the env already
-reports ``alpha_1..3``. Every step's info gains ``haps_macro_step`` (bool),
-``haps_macro_reward`` (mean R_T^HAPS over the last completed T_HAPS window, NaN before the
-first), ``haps_directives`` (Z,) read-only (the wrapper replaces it, never writes into it, so
-steps share one array until it changes), ``llm_edge_calls`` / ``llm_haps_calls`` (calls sent this
-step) and ``llm_failures_step``.
+Per control step (T_fast): the wrapped env steps; interval sums (scalarized reward, α) advance;
+at T_LLM ticks the triggered edge agents are prompted and at T_HAPS ticks the HAPS controller,
+all prompts of a tick at once; answers whose time has come (:mod:`.scheduler`) are parsed and
+applied (``env.set_parsed_weights`` / ``env.apply_haps_directive``) after the step that reaches
+k + n, so the transition starting at k + n is the first they govern; the α feature of the
+observation returned at k + n is patched when the env exposes it
+(``env.obs_builder.slices["weights"]``). It reads only ``env.snapshot()``,
+``env.meta_observation()`` and the step infos. Outputs (episode keys ``llm_calls``,
+``llm_failures``, ``llm_mean_latency_s``; info keys ``haps_macro_step``, ``haps_macro_reward``,
+``haps_directives`` (read-only, replaced when it changes), ``llm_edge_calls``, ``llm_haps_calls``,
+``llm_failures_step``; the transcript): docs/modeling/cognition.md.
 """
 
 from __future__ import annotations
@@ -42,7 +34,6 @@ from .scheduler import BackgroundLoop, BatchResolution, CallScheduler, CircuitBr
 from .scheduler import interval_steps
 from .transcript import SEGMENT_BYTES, TRANSCRIPT_NAME, TranscriptWriter
 
-FAILURE_OUTCOMES = ("error", "late_dropped", "timeout")
 log = logging.getLogger("hetnet_uav.cognition")
 
 
@@ -89,13 +80,12 @@ class CognitiveSwarmEnv:
         self.transcript = TranscriptWriter(Path(run_dir) / TRANSCRIPT_NAME if write else None, fast=True,
                                            segment_bytes=int(segment_mb * 2**20), background=True)
         m = self.num_uavs
-        # per-flight LLM counters (emitted with the finished UAV-episode)
         # per-flight LLM counters (emitted with the finished UAV-episode), columns of one array so
         # that a flight's end zeroes its row at once: calls, failures, latency sum [s], answered calls
         self._flight = np.zeros((m, 4))
-        self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n = self._flight.T
-        # interval sums since the last edge tick
-        self._interval = np.zeros((m, 4))  # scalarized reward, α (3)
+        self.flight_calls, self.flight_failures = self._flight[:, 0], self._flight[:, 1]
+        self.flight_latency_sum_s, self.flight_latency_n = self._flight[:, 2], self._flight[:, 3]
+        self._interval = np.zeros((m, 4))  # sums since the last edge tick: scalarized reward, α (3)
         self._int_reward, self._int_alpha = self._interval[:, 0], self._interval[:, 1:]
         self._int_start = np.zeros(m, dtype=np.int64)  # step the slot's interval sums started
         self._have_interval = np.zeros(m, dtype=bool)
@@ -134,17 +124,15 @@ class CognitiveSwarmEnv:
     def _scheduler(self, backend, latency_s: float, bcfg) -> CallScheduler:
         c = self.cfg.cognition
         retries = int(bcfg.get("max_retries", 0))
-        budget = (
-            float(bcfg.get("timeout_s", 30.0)) * (retries + 1)
-            + float(bcfg.get("retry_backoff_s", 0.5)) * (2**retries)
-            + float(c.get("wait_margin_s", 5.0))
-        )
+        budget = (float(bcfg.get("timeout_s", 30.0)) * (retries + 1)  # the backend's own give-up time
+                  + float(bcfg.get("retry_backoff_s", 0.5)) * (2**retries)
+                  + float(c.get("wait_margin_s", 5.0)))
         return CallScheduler(backend, latency_s, self.dt_s, str(c.latency_mode), str(c.on_late), self._loop,
                              budget)
 
     # ------------------------------------------------------------------ array API
     def __getattr__(self, name: str) -> Any:  # num_nodes, spaces, split_action, ...
-        if name in ("env",):
+        if name == "env":  # not set yet (unpickling): no recursion
             raise AttributeError(name)
         return getattr(self.env, name)
 
@@ -346,7 +334,7 @@ class CognitiveSwarmEnv:
         if self.batch_calls and self.edge_sched.batchable:
             self.edge_sched.submit_batch(reqs, step)
             if not self.transcript.keep:  # the records' prompt fields, made while the prompts are in cache
-                self._prompts_of[step] = self._prompt_groups(reqs)
+                self._prompts_of[step] = self._batch_lines.prompt_groups_of(reqs)
         else:
             self.edge_sched.submit(list(reqs), step)
         self.flight_calls[send_idx] += 1
@@ -375,7 +363,7 @@ class CognitiveSwarmEnv:
 
     def _apply_edge(self, resolutions: list[Resolution]) -> None:
         """Parse, count, apply and record per-call edge resolutions."""
-        ok_idx, ok_w, successes, fails = [], [], 0, []
+        ok_idx, ok_w, fails = [], [], []
         for r in resolutions:
             u = r.ticket.request.caller
             if r.status == "discarded":
@@ -387,14 +375,13 @@ class CognitiveSwarmEnv:
                 fails.append((r, outcome))
                 self._edge_failed(u, r, outcome)
             else:
-                successes += 1
                 ok_idx.append(u)
                 ok_w.append(parsed)
             if r.status == "apply":
                 self.flight_latency_sum_s[u] += (r.step - r.ticket.request_step) * self.dt_s
                 self.flight_latency_n[u] += 1
             self._record(r, outcome, parsed)
-        self.edge_breaker.record_resolved(successes, fails)
+        self.edge_breaker.record_resolved(len(ok_idx), fails)
         self._apply_weights(ok_idx, ok_w)
 
     def _apply_edge_batch(self, br: BatchResolution) -> None:
@@ -435,14 +422,8 @@ class CognitiveSwarmEnv:
             self.flight_latency_n[applied] += 1
         self._record_batch(b, step, pos, callers, answers, answer_of, disc)
         if ok:  # the distinct weights, one row per call
-            weights = np.asarray([parsed if parsed is not None else (0.0, 0.0, 0.0) for _, _, parsed in answers])
+            weights = np.asarray([(0.0, 0.0, 0.0) if parsed is None else parsed for _, _, parsed in answers])
             self._apply_weights([callers[j] for j in ok], weights[[answer_of[j] for j in ok]])
-
-    def _prompt_groups(self, reqs: RequestBatch) -> tuple:
-        """:meth:`.records.BatchEncoder.prompt_groups` of a batch's requests."""
-        if reqs.bodies is None:
-            return self._batch_lines.prompt_groups(reqs.prompts)
-        return self._batch_lines.prompt_groups(None, reqs.bodies)
 
     def _record_batch(self, b, step: int, pos: list, callers: list, answers: list, answer_of: list,
                       disc: list) -> None:
@@ -454,7 +435,8 @@ class CognitiveSwarmEnv:
                 self._record(Resolution(t, t.completion, "discarded" if d else "apply", step),
                              None if d else outcome, None if d else parsed)
             return
-        opening, texts, middle, digests = self._prompts_of.get(b.request_step) or self._prompt_groups(b.requests)
+        groups = self._prompts_of.get(b.request_step) or self._batch_lines.prompt_groups_of(b.requests)
+        opening, texts, middle, digests = groups
         groups = opening, [texts[i] for i in pos], middle, [digests[i] for i in pos]
         if not b.n_open:  # the batch's last calls
             self._prompts_of.pop(b.request_step, None)
@@ -509,15 +491,10 @@ class CognitiveSwarmEnv:
     def tier_stats(self) -> dict:
         """Per tier that is on: ``calls, failures, skipped, degraded`` (times the breaker opened),
         ``recovered`` and ``state``."""
-        out = {}
-        for tier, on, br in (("edge", self.edge_on, self.edge_breaker),
-                             ("haps", self.haps_on, self.haps_breaker)):
-            if on:
-                out[tier] = {"calls": int(self.totals[f"{tier}_calls"]),
-                             "failures": int(self.totals[f"{tier}_failures"]),
-                             "skipped": int(self.totals[f"{tier}_skipped"]), "degraded": int(br.opened),
-                             "recovered": int(br.recovered), "state": br.state}
-        return out
+        tiers = (("edge", self.edge_on, self.edge_breaker), ("haps", self.haps_on, self.haps_breaker))
+        return {tier: {**{k: int(self.totals[f"{tier}_{k}"]) for k in ("calls", "failures", "skipped")},
+                       "degraded": int(br.opened), "recovered": int(br.recovered), "state": br.state}
+                for tier, on, br in tiers if on}
 
     def breaker_state(self) -> dict:
         """The circuit breakers' state (``{tier: state}``), for the next wrapper of the run."""
