@@ -229,3 +229,33 @@ def test_a_killed_run_resumes_with_one_history_across_rotations(tmp_path, monkey
     assert after[:at_checkpoint] == before[:at_checkpoint]  # the kept history, unchanged
     resumed = [r["session"] for r in after[at_checkpoint:]]
     assert resumed and before[at_checkpoint - 1]["session"] not in resumed  # nothing of the killed stretch
+
+
+def test_tier_counts_of_a_transcript_and_of_its_records_after_a_position(tmp_path):
+    """Calls and failures per tier, of every record and of those after a checkpoint's position,
+    across rotations: what an evaluation added after training's last checkpoint."""
+    from hetnet_uav.cognition.transcript import tier_counts
+
+    path = tmp_path / "llm_transcript.jsonl"
+    w = TranscriptWriter(path, segment_bytes=300)
+    tiers = ["edge", "haps", "edge", "edge"]
+    for i in range(10):
+        w.write({"tier": tiers[i % 4], "failure": i % 3 == 0, "i": i})
+    pos = w.position()
+    for i in range(10, 25):
+        w.write({"tier": tiers[i % 4], "failure": i % 3 == 0, "i": i})
+    w.close()
+    assert len(segments(path)) >= 3
+
+    def by_hand(lo):
+        out = {}
+        for i in range(lo, 25):
+            c = out.setdefault(tiers[i % 4], {"calls": 0, "failures": 0})
+            c["calls"] += 1
+            c["failures"] += int(i % 3 == 0)
+        return out
+
+    assert tier_counts(path) == by_hand(0)
+    # records 10..24: haps 13, 17, 21 (21 failed), the other 12 edge (12, 15, 18, 24 failed)
+    assert tier_counts(path, after=pos) == by_hand(10) == {"edge": {"calls": 12, "failures": 4},
+                                                         "haps": {"calls": 3, "failures": 1}}

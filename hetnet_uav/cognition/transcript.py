@@ -312,6 +312,30 @@ def read_transcript(path: str | Path) -> Iterator[dict]:
                     continue
 
 
+def tier_counts(path: str | Path, after: Optional[dict] = None) -> dict:
+    """``{tier: {"calls": records, "failures": records with failure}}`` of a transcript (one record
+    per sent call), or of its records written after ``after``, a :meth:`TranscriptWriter.position`
+    (e.g. an evaluation's, after training's last checkpoint)."""
+    path = Path(path)
+    first_segment = int(after.get("segments", 0) or 0) if after else 0
+    files = [p for k, p in _segments_by_index(path).items() if k >= first_segment]
+    files += [path] if path.is_file() else []
+    out: dict = {}
+    for j, f in enumerate(files):
+        with (gzip.open(f, "rb") if f.name.endswith(".gz") else open(f, "rb")) as fh:
+            if j == 0 and after:  # the file that was active at ``after``: its later bytes only
+                fh.seek(int(after.get("bytes", 0) or 0))
+            for line in fh:
+                try:
+                    rec = json.loads(line)
+                except ValueError:  # a truncated last line (killed run)
+                    continue
+                c = out.setdefault(str(rec.get("tier", "?")), {"calls": 0, "failures": 0})
+                c["calls"] += 1
+                c["failures"] += int(bool(rec.get("failure")))
+    return out
+
+
 def transcript_bytes(path: str | Path) -> int:
     """Bytes on disk of a transcript: its segments and the active file."""
     path = Path(path)
