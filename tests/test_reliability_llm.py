@@ -245,12 +245,12 @@ def test_the_breaker_opens_after_exactly_breaker_failures_calls():
 
 
 def test_the_wall_budget_bounds_the_wait_for_a_failing_call():
-    """breaker_wait_budget_s = 0.5 s: the tick-0 call fails at its 0.4 s deadline; the tick-20 call
-    is waited on only for what is left of the budget (~0.1 s) and then given up (``timeout``),
-    which opens the breaker (before: it was waited on for its full 0.4 s + margin)."""
+    """breaker_wait_budget_s = 1.5 s: the tick-0 call fails at its 1 s deadline; the tick-20 call
+    is waited on only for what is left of the budget (~0.5 s) and then given up (``timeout``),
+    which opens the breaker (before: it was waited on until its own 1 s deadline)."""
     with FakeChatServer(_drip) as server:
-        w, _ = _hier_env(server, "cognition.breaker_failures=1000", "cognition.breaker_wait_budget_s=0.5",
-                         "llm.edge.timeout_s=0.4", "cognition.wait_margin_s=3", num_uavs=1)
+        w, _ = _hier_env(server, "cognition.breaker_failures=1000", "cognition.breaker_wait_budget_s=1.5",
+                         "llm.edge.timeout_s=1", "cognition.wait_margin_s=3", num_uavs=1)
         w.reset()
         for _ in range(35):
             w.step(np.zeros(1, dtype=int))
