@@ -1,24 +1,16 @@
 """``CognitiveSwarmEnv``: the two LLM tiers around a ``SwarmEnv`` (same array API).
 
-Per control step (T_fast): the wrapped env steps; interval sums (scalarized reward, α,
-crash) advance; at T_LLM ticks the edge agents of the triggered UAVs are prompted and at
-T_HAPS ticks the HAPS controller — all prompts of a tick go out at once; answers whose time
-has come (see :mod:`.scheduler`) are parsed and applied with ``env.set_parsed_weights`` /
-``env.apply_haps_directive``. Applied after the step that reaches step k + n, so the
-transition starting at k + n is the first one they govern (``info["alpha"]`` of the env
-shows it). The env built the observation returned at step k + n before the answer was
-applied; when the env exposes its layout (``env.obs_builder.slices["weights"]``) the wrapper
-writes the new α into that observation, so the policy sees the weights that govern its
-next reward; otherwise that one observation shows the old α.
-
-It reads only ``env.snapshot()``, ``env.meta_observation()`` and the step infos. Finished
-UAV-episode dicts gain ``llm_calls``, ``llm_failures``, ``llm_mean_latency_s`` (mean
-simulated latency of the flight's answered calls, None without any); the env already
-reports ``alpha_1..3``. Every step's info gains ``haps_macro_step`` (bool),
-``haps_macro_reward`` (mean R_T^HAPS over the last completed T_HAPS window, NaN before the
-first), ``haps_directives`` (Z,) read-only (the wrapper replaces it, never writes into it, so
-steps share one array until it changes), ``llm_edge_calls`` / ``llm_haps_calls`` (calls sent this
-step) and ``llm_failures_step``.
+Per control step (T_fast): the wrapped env steps; interval sums (scalarized reward, α) advance;
+at T_LLM ticks the triggered edge agents are prompted and at T_HAPS ticks the HAPS controller,
+all prompts of a tick at once; answers whose time has come (:mod:`.scheduler`) are parsed and
+applied (``env.set_parsed_weights`` / ``env.apply_haps_directive``) after the step that reaches
+k + n, so the transition starting at k + n is the first they govern; the α feature of the
+observation returned at k + n is patched when the env exposes it
+(``env.obs_builder.slices["weights"]``). It reads only ``env.snapshot()``,
+``env.meta_observation()`` and the step infos. Outputs (episode keys ``llm_calls``,
+``llm_failures``, ``llm_mean_latency_s``; info keys ``haps_macro_step``, ``haps_macro_reward``,
+``haps_directives`` (read-only, replaced when it changes), ``llm_edge_calls``, ``llm_haps_calls``,
+``llm_failures_step``; the transcript): docs/modeling/cognition.md.
 """
 
 from __future__ import annotations
@@ -42,7 +34,6 @@ from .scheduler import BackgroundLoop, BatchResolution, CallScheduler, CircuitBr
 from .scheduler import interval_steps
 from .transcript import SEGMENT_BYTES, TRANSCRIPT_NAME, TranscriptWriter
 
-FAILURE_OUTCOMES = ("error", "late_dropped", "timeout")
 log = logging.getLogger("hetnet_uav.cognition")
 
 
@@ -89,18 +80,18 @@ class CognitiveSwarmEnv:
         self.transcript = TranscriptWriter(Path(run_dir) / TRANSCRIPT_NAME if write else None, fast=True,
                                            segment_bytes=int(segment_mb * 2**20), background=True)
         m = self.num_uavs
-        # per-flight LLM counters (emitted with the finished UAV-episode)
-        self.flight_calls = np.zeros(m, dtype=np.int64)
-        self.flight_failures = np.zeros(m, dtype=np.int64)
-        self.flight_latency_sum_s = np.zeros(m)
-        self.flight_latency_n = np.zeros(m, dtype=np.int64)
-        # interval sums since the last edge tick
-        self._int_reward = np.zeros(m)
-        self._int_alpha = np.zeros((m, 3))
+        # per-flight LLM counters (emitted with the finished UAV-episode), columns of one array so
+        # that a flight's end zeroes its row at once: calls, failures, latency sum [s], answered calls
+        self._flight = np.zeros((m, 4))
+        self.flight_calls, self.flight_failures = self._flight[:, 0], self._flight[:, 1]
+        self.flight_latency_sum_s, self.flight_latency_n = self._flight[:, 2], self._flight[:, 3]
+        self._interval = np.zeros((m, 4))  # sums since the last edge tick: scalarized reward, α (3)
+        self._int_reward, self._int_alpha = self._interval[:, 0], self._interval[:, 1:]
         self._int_start = np.zeros(m, dtype=np.int64)  # step the slot's interval sums started
         self._have_interval = np.zeros(m, dtype=bool)
         self._everyone = np.arange(m)
         self._batch_lines = BatchEncoder(EDGE_ROLE_LINE, m)  # the records of batched edge calls
+        self._prompts_of: dict[int, tuple] = {}  # request step -> its batch's prompt fields (records)
         self._no_crash = np.zeros(m, dtype=bool)
         self._no_crash.flags.writeable = False
         self._haps_reward_sum, self._haps_reward_n = 0.0, 0
@@ -111,7 +102,7 @@ class CognitiveSwarmEnv:
                                      "discarded", "edge_applied", "haps_applied", "edge_skipped",
                                      "haps_skipped"), 0)
         self.cognition_wall_s = 0.0  # wall time spent in this wrapper outside env.step
-        self._flushed_count = 0
+        self._flushed_count = self._unflushed_discards = 0
         # the α feature of the observation, patched when an answer lands (see module doc)
         slices = getattr(getattr(env, "obs_builder", None), "slices", None)
         self._alpha_slice = slices.get("weights") if isinstance(slices, dict) else None
@@ -133,17 +124,15 @@ class CognitiveSwarmEnv:
     def _scheduler(self, backend, latency_s: float, bcfg) -> CallScheduler:
         c = self.cfg.cognition
         retries = int(bcfg.get("max_retries", 0))
-        budget = (
-            float(bcfg.get("timeout_s", 30.0)) * (retries + 1)
-            + float(bcfg.get("retry_backoff_s", 0.5)) * (2**retries)
-            + float(c.get("wait_margin_s", 5.0))
-        )
+        budget = (float(bcfg.get("timeout_s", 30.0)) * (retries + 1)  # the backend's own give-up time
+                  + float(bcfg.get("retry_backoff_s", 0.5)) * (2**retries)
+                  + float(c.get("wait_margin_s", 5.0)))
         return CallScheduler(backend, latency_s, self.dt_s, str(c.latency_mode), str(c.on_late), self._loop,
                              budget)
 
     # ------------------------------------------------------------------ array API
     def __getattr__(self, name: str) -> Any:  # num_nodes, spaces, split_action, ...
-        if name in ("env",):
+        if name == "env":  # not set yet (unpickling): no recursion
             raise AttributeError(name)
         return getattr(self.env, name)
 
@@ -175,10 +164,10 @@ class CognitiveSwarmEnv:
                     r.status = "discarded"
                     self._record(r, None, None)
         m = self.num_uavs
-        for arr in (self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n,
-                    self._int_reward, self._int_alpha, self._int_start, self._have_interval):
+        for arr in (self._flight, self._interval, self._int_start, self._have_interval):
             arr[...] = 0
         self.edge.memory.abandon_open()
+        self._prompts_of.clear()
         self._resets += 1
         self._haps_reward_sum, self._haps_reward_n = 0.0, 0
         self.haps_macro_reward = math.nan
@@ -213,6 +202,11 @@ class CognitiveSwarmEnv:
             ended = self._no_crash  # all False (read-only)
         if self._quiet_step(step):  # 19 of 20 steps: the info keys are the defaults
             info.update(self._quiet_extra)
+        elif self._discards_only(step):  # flights ended with calls outstanding, nothing else to decide
+            for br in self.edge_sched.resolve_batches(step):
+                self._apply_edge_batch(br)  # their records, flushed with the next step that decides more
+            self._unflushed_discards = self.transcript.count - self._flushed_count
+            info.update(self._quiet_extra)  # no call, tick or failure: what _ticks would return
         else:
             info.update(self._ticks(step, ended))
         if self._applied_idx:
@@ -233,16 +227,14 @@ class CognitiveSwarmEnv:
             self.edge_sched.discard(idx)
         if self.edge_on:
             self._close_intervals(idx, crashed, step)
-        for arr in (self.flight_calls, self.flight_failures, self.flight_latency_sum_s, self.flight_latency_n,
-                    self._int_reward, self._int_alpha, self._have_interval):
+        for arr in (self._flight, self._interval, self._have_interval):
             arr[idx] = 0
         self._int_start[idx] = step
 
     def _close_intervals(self, idx, crashed: np.ndarray, step: int) -> None:
         """The edge agents' open experiences of slots ``idx`` end at ``step`` (a tick, or their flights)."""
-        self.edge.memory.close_flights(idx, self._int_reward[idx], self._int_alpha[idx],
-                                       step - self._int_start[idx], np.asarray(self.env.weights)[idx],
-                                       crashed, self.edge.rho_thresh)
+        self.edge.memory.close_flights(idx, self._int_reward, self._int_alpha, self._int_start, step,
+                                       self.env.weights, crashed, self.edge.rho_thresh)
 
     def _patch_obs(self, obs) -> None:
         """Write newly applied weights into the α feature of the observation just returned."""
@@ -257,6 +249,12 @@ class CognitiveSwarmEnv:
         return (step % self.n_llm != 0 and step % self.n_haps != 0
                 and not (self.edge_sched is not None and self.edge_sched.has_work(step))
                 and not (self.haps_sched is not None and self.haps_sched.has_work(step)))
+
+    def _discards_only(self, step: int) -> bool:
+        """At ``step`` the tick pass would only discard batched calls of ended flights."""
+        return (self.edge_sched is not None and step % self.n_llm != 0 and step % self.n_haps != 0
+                and not (self.haps_sched is not None and self.haps_sched.has_work(step))
+                and self.edge_sched.stale_batches_only(step))
 
     def _set_directives(self, codes) -> None:
         d = np.array(codes, dtype=np.int64)
@@ -273,6 +271,7 @@ class CognitiveSwarmEnv:
     def _ticks(self, step: int, ended: np.ndarray) -> dict:
         extra: dict[str, Any] = {"llm_edge_calls": 0, "llm_haps_calls": 0, "haps_macro_step": False}
         fails_before = self.totals["edge_failures"] + self.totals["haps_failures"]
+        discarded_before = self.totals["discarded"]
         if step % self.n_llm == 0:
             if step > 0 and self.edge_on:
                 # crashed flights closed their experience when they ended: no crash in these intervals
@@ -280,8 +279,7 @@ class CognitiveSwarmEnv:
                 self._have_interval = ~np.asarray(ended, dtype=bool) & (step - self._int_start >= self.n_llm)
             if self.edge_on:
                 extra["llm_edge_calls"] = self._edge_tick(step)
-            self._int_reward[:] = 0.0
-            self._int_alpha[:] = 0.0
+            self._interval[:] = 0.0
             self._int_start[:] = step
         if step % self.n_haps == 0:
             extra["haps_macro_step"] = True
@@ -308,9 +306,12 @@ class CognitiveSwarmEnv:
                 self._apply_edge_batch(br)
         if self.haps_sched is not None:
             self._apply_haps(self.haps_sched.resolve(step))
-        if self.transcript.count != self._flushed_count:  # the step's records reach the file together
+        # the step's records reach the file together; discards alone (flights that ended between
+        # ticks) wait for the next flush, at most T_LLM later (a checkpoint's position() flushes)
+        self._unflushed_discards += self.totals["discarded"] - discarded_before
+        if self.transcript.count - self._flushed_count > self._unflushed_discards:
             self.transcript.flush()
-            self._flushed_count = self.transcript.count
+            self._flushed_count, self._unflushed_discards = self.transcript.count, 0
         extra["haps_macro_reward"] = self.haps_macro_reward
         extra["haps_directives"] = self.haps_directives
         self._refresh_quiet()
@@ -332,6 +333,8 @@ class CognitiveSwarmEnv:
         reqs = RequestBatch("edge", send_idx.tolist(), tick.prompts[:n_send], step * self.dt_s, bodies=bodies)
         if self.batch_calls and self.edge_sched.batchable:
             self.edge_sched.submit_batch(reqs, step)
+            if not self.transcript.keep:  # the records' prompt fields, made while the prompts are in cache
+                self._prompts_of[step] = self._batch_lines.prompt_groups_of(reqs)
         else:
             self.edge_sched.submit(list(reqs), step)
         self.flight_calls[send_idx] += 1
@@ -351,7 +354,8 @@ class CognitiveSwarmEnv:
         self.totals["edge_failures"] += 1
         self._warn_failure("edge", r, outcome)
 
-    def _apply_weights(self, idx: list, weights: list) -> None:
+    def _apply_weights(self, idx: list, weights) -> None:
+        """Weights (k, 3) to UAVs ``idx`` (k,), on the simplex (parsed)."""
         if idx:
             self._write_parsed_weights(np.asarray(weights), np.asarray(idx, dtype=np.int64))
             self._applied_idx.extend(idx)
@@ -359,7 +363,7 @@ class CognitiveSwarmEnv:
 
     def _apply_edge(self, resolutions: list[Resolution]) -> None:
         """Parse, count, apply and record per-call edge resolutions."""
-        ok_idx, ok_w, successes, fails = [], [], 0, []
+        ok_idx, ok_w, fails = [], [], []
         for r in resolutions:
             u = r.ticket.request.caller
             if r.status == "discarded":
@@ -371,14 +375,13 @@ class CognitiveSwarmEnv:
                 fails.append((r, outcome))
                 self._edge_failed(u, r, outcome)
             else:
-                successes += 1
                 ok_idx.append(u)
                 ok_w.append(parsed)
             if r.status == "apply":
                 self.flight_latency_sum_s[u] += (r.step - r.ticket.request_step) * self.dt_s
                 self.flight_latency_n[u] += 1
             self._record(r, outcome, parsed)
-        self.edge_breaker.record_resolved(successes, fails)
+        self.edge_breaker.record_resolved(len(ok_idx), fails)
         self._apply_weights(ok_idx, ok_w)
 
     def _apply_edge_batch(self, br: BatchResolution) -> None:
@@ -387,37 +390,40 @@ class CognitiveSwarmEnv:
         b, step = br.batch, br.step
         pos, disc = br.pos.tolist(), br.discarded.tolist()
         callers = [b.requests.callers[i] for i in pos]
-        answers, answer_of, kind = [], [], {}  # distinct (completion, outcome, parsed); each call's
-        for i in pos:
-            c = b.completions[i]
-            key = (c.text, c.error, c.attempts)
-            k = kind.get(key)
-            if k is None:
-                k = kind[key] = len(answers)
-                answers.append((c, *self._edge_parse("apply", c)))
-            answer_of.append(k)
-        ok_idx, ok_w, successes, fails = [], [], 0, []
-        for i, u, k, d in zip(pos, callers, answer_of, disc):
-            if d:
-                continue
-            c, outcome, parsed = answers[k]
-            if parsed is None:
-                r = Resolution(b.ticket(i), c, "apply", step)
-                fails.append((r, outcome))
-                self._edge_failed(u, r, outcome)
-            else:
-                successes += 1
-                ok_idx.append(u)
-                ok_w.append(parsed)
-        n_disc = sum(disc)
-        self.totals["discarded"] += n_disc
-        self.edge_breaker.record_resolved(successes, fails)
-        if n_disc < len(pos):
-            applied = [u for u, d in zip(callers, disc) if not d]
-            np.add.at(self.flight_latency_sum_s, applied, (step - b.request_step) * self.dt_s)
-            np.add.at(self.flight_latency_n, applied, 1)
+        comps = [b.completions[i] for i in pos]
+        # equal answers are parsed and encoded once: the distinct completion objects (a backend
+        # shares them; C-fast by identity), then those by content
+        row, by_content, distinct = {}, {}, []
+        for key, c in {id(c): c for c in comps}.items():
+            content = (c.text, c.error, c.attempts)
+            if content not in by_content:
+                by_content[content] = len(distinct)
+                distinct.append(c)
+            row[key] = by_content[content]
+        answer_of = [row[id(c)] for c in comps]
+        if all(disc):  # flights that ended with their calls outstanding: the records only
+            self.totals["discarded"] += len(pos)
+            self._record_batch(b, step, pos, callers, [(c, None, None) for c in distinct], answer_of, disc)
+            return
+        answers = [(c, *self._edge_parse("apply", c)) for c in distinct]  # (completion, outcome, parsed)
+        good = [parsed is not None for _, _, parsed in answers]
+        live = [j for j, d in enumerate(disc) if not d]  # the others' flights ended: discarded
+        ok = [j for j in live if good[answer_of[j]]]
+        fails = []
+        for j in (j for j in live if not good[answer_of[j]]):
+            c, outcome, _ = answers[answer_of[j]]
+            fails.append((Resolution(b.ticket(pos[j]), c, "apply", step), outcome))
+            self._edge_failed(callers[j], fails[-1][0], outcome)
+        self.totals["discarded"] += len(pos) - len(live)
+        self.edge_breaker.record_resolved(len(ok), fails)
+        if live:  # a batch holds one call per UAV: its callers are distinct
+            applied = np.asarray([callers[j] for j in live], dtype=np.int64)
+            self.flight_latency_sum_s[applied] += (step - b.request_step) * self.dt_s
+            self.flight_latency_n[applied] += 1
         self._record_batch(b, step, pos, callers, answers, answer_of, disc)
-        self._apply_weights(ok_idx, ok_w)
+        if ok:  # the distinct weights, one row per call
+            weights = np.asarray([(0.0, 0.0, 0.0) if parsed is None else parsed for _, _, parsed in answers])
+            self._apply_weights([callers[j] for j in ok], weights[[answer_of[j] for j in ok]])
 
     def _record_batch(self, b, step: int, pos: list, callers: list, answers: list, answer_of: list,
                       disc: list) -> None:
@@ -429,11 +435,11 @@ class CognitiveSwarmEnv:
                 self._record(Resolution(t, t.completion, "discarded" if d else "apply", step),
                              None if d else outcome, None if d else parsed)
             return
-        bodies = b.requests.bodies
-        if bodies is None:
-            groups = self._batch_lines.prompt_groups([b.requests.prompts[i] for i in pos])
-        else:
-            groups = self._batch_lines.prompt_groups(None, [bodies[i] for i in pos])
+        groups = self._prompts_of.get(b.request_step) or self._batch_lines.prompt_groups_of(b.requests)
+        opening, texts, middle, digests = groups
+        groups = opening, [texts[i] for i in pos], middle, [digests[i] for i in pos]
+        if not b.n_open:  # the batch's last calls
+            self._prompts_of.pop(b.request_step, None)
         lines = self._batch_lines.lines(self.session, self._resets, callers, groups, b.request_step, step,
                                         b.requests.sim_time_s, b.wall_latency_s, self.dt_s, self.edge_backend,
                                         answers, answer_of, disc)
@@ -485,15 +491,10 @@ class CognitiveSwarmEnv:
     def tier_stats(self) -> dict:
         """Per tier that is on: ``calls, failures, skipped, degraded`` (times the breaker opened),
         ``recovered`` and ``state``."""
-        out = {}
-        for tier, on, br in (("edge", self.edge_on, self.edge_breaker),
-                             ("haps", self.haps_on, self.haps_breaker)):
-            if on:
-                out[tier] = {"calls": int(self.totals[f"{tier}_calls"]),
-                             "failures": int(self.totals[f"{tier}_failures"]),
-                             "skipped": int(self.totals[f"{tier}_skipped"]), "degraded": int(br.opened),
-                             "recovered": int(br.recovered), "state": br.state}
-        return out
+        tiers = (("edge", self.edge_on, self.edge_breaker), ("haps", self.haps_on, self.haps_breaker))
+        return {tier: {**{k: int(self.totals[f"{tier}_{k}"]) for k in ("calls", "failures", "skipped")},
+                       "degraded": int(br.opened), "recovered": int(br.recovered), "state": br.state}
+                for tier, on, br in tiers if on}
 
     def breaker_state(self) -> dict:
         """The circuit breakers' state (``{tier: state}``), for the next wrapper of the run."""
