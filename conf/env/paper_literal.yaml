@@ -1,5 +1,5 @@
 # The paper-literal reward (eq. 7): R_tran = exp(-||x - x_target||) in metres (d_scale = 1 m),
-# WR in raw Mbps, no progress shaping, no arrival term, no Warning-zone penalty.
+# WR in raw Mbps, no progress shaping, no arrival term, no Warning-zone or approach penalty.
 defaults:
   - default
   - _self_
@@ -10,3 +10,4 @@ reward:
   progress_weight: 0.0
   arrival_reward: 0.0
   proximity_penalty: 0.0
+  approach_penalty: 0.0
