@@ -34,3 +34,20 @@ def test_window_longer_than_t_max_records_the_replacements_that_start_inside_it(
     rows = rollout(env, act, seed=4, num_steps=30)
     assert len(rows) == 4
     assert sorted(int(r["global_step"]) for r in rows) == [20, 20, 40, 40]
+
+
+def test_motion_dither_keeps_the_node_and_randomizes_only_the_primitive():
+    import numpy as np
+
+    from hetnet_uav.learn.evaluate import motion_dither_act
+
+    num_p, num_n = 7, 5
+    base = np.array([1 * num_n + 4, 3 * num_n + 0, 0 * num_n + 2] * 100)  # (primitive, node) pairs
+    same = motion_dither_act(lambda obs: base, 0.0, num_p, num_n)(np.zeros((300, 1)))
+    assert np.array_equal(same, base)
+    out = motion_dither_act(lambda obs: base, 1.0, num_p, num_n, seed=3)(np.zeros((300, 1)))
+    assert np.array_equal(out % num_n, base % num_n)  # every node request kept
+    assert set(np.unique(out // num_n)) == set(range(num_p))  # primitives drawn from all 7
+    part = motion_dither_act(lambda obs: base, 0.1, num_p, num_n, seed=3)(np.zeros((300, 1)))
+    changed = (part // num_n != base // num_n).mean()
+    assert 0.02 < changed < 0.2  # ~0.1 x 6/7 of the primitives differ

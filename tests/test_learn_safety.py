@@ -51,6 +51,7 @@ def test_default_ddqn_keeps_apart_and_reaches(tmp_path):
     g_coll, n_coll = greedy.collision.mean(), naive.collision.mean()
     msg = (f"ddqn reached {g_reach:.2f} (random {r_reach:.2f}), collided on {g_coll:.2f} of flights "
            f"(scripted_naive {n_coll:.2f})")
+    print(msg)
     assert n_coll >= 0.2, "scenario: the naive controller must collide here; " + msg
     assert g_reach >= r_reach + REACH_MARGIN, msg
     assert g_coll <= COLLISION_FACTOR * n_coll, msg

@@ -362,3 +362,21 @@ def test_the_transcript_and_the_tier_counters_agree(tmp_path):
         rec = summary["llm"][tier]
         assert counts[tier] == (rec["calls"], rec["failures"]), (tier, counts, rec)
         assert rec["failures"] > 0
+
+
+def test_a_resumed_completed_run_reports_the_counts_of_its_transcript(tmp_path):
+    """Resuming a completed run (``resume=true``) reports the same LLM counts as the run did and as
+    its transcript holds: training's and the evaluation's calls (before: the checkpoint's
+    training-only counts, e.g. 6/6 against the transcript's 8/8)."""
+    from hetnet_uav.cli.console import llm_counts
+    from hetnet_uav.config import compose
+    from hetnet_uav.experiment.runner import run_experiment
+
+    over = ["method=hier_llm", "train=smoke", "scenario.num_uavs=3", "train.eval_seeds=[7]",
+            "train.eval_duration_s=6", "train.progress=none", "train.tensorboard=false"]
+    first = run_experiment(compose(over), tmp_path / "run")
+    again = run_experiment(compose(over + ["resume=true"]), tmp_path / "run")
+    assert again.get("already_complete")
+    counts = llm_counts(tmp_path / "run")
+    for tier in ("edge", "haps"):
+        assert again["llm"][tier]["calls"] == first["llm"][tier]["calls"] == counts[tier][0] > 0, tier

@@ -17,6 +17,7 @@ class TrainConfig:
     checkpoint_every_uav_steps: int = bounded(ge=1)
     eval_seeds: List[int] = bounded(default_factory=lambda: [1000, 1001, 1002], ge=0, min_length=1)
     eval_duration_s: float = bounded(gt=0.0)  # simulated time per evaluation seed
+    eval_motion_epsilon: float = bounded(0.0, ge=0.0, le=1.0)  # evaluation: this share of motion primitives random, node kept (0: greedy)
     steps_csv_every_s: float = bounded(gt=0.0)
     progress: str = bounded("auto", choices=["auto", "bar", "log", "none"])
     tensorboard: bool = True

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from hetnet_uav.learn.evaluate import TrajectoryRecorder, greedy_act, rollout
+from hetnet_uav.learn.evaluate import TrajectoryRecorder, greedy_act, motion_dither_act, rollout
 from hetnet_uav.learn.factory import load_learner, make_learner, set_torch_threads
 
 from .callbacks import CheckpointCallback, EpisodeCsvCallback, ProgressCallback, RunClock, StepsCsvCallback
@@ -87,6 +87,7 @@ RUN_OUTPUTS = ("checkpoint.json", "model.zip", "checkpoints", "episodes.csv", "s
 RESUME_ALLOWED = (
     "train.total_uav_steps", "train.profile", "train.progress", "train.log_every_s", "train.tensorboard",
     "train.torch_threads", "train.device", "train.eval_seeds", "train.eval_duration_s", "train.eval_trajectory",
+    "train.eval_motion_epsilon",
     "train.checkpoint_every_uav_steps", "train.save_replay_buffer", "cognition.write_transcript",
     "cognition.transcript_segment_mb",
     "cognition.wait_margin_s", "cognition.breaker_failures", "cognition.breaker_wait_budget_s",
@@ -268,10 +269,13 @@ def _train(cfg, path: Path, t0: float) -> dict:
         if problem:
             raise ResumeRefused(problem)
         check_completed_csvs(path, state)
-        llm = dict(state.llm)
+        llm = dict(state.llm)  # training's counts; the evaluation's are added below or were recorded
         n_eval = evaluation_rows(path / "eval.csv", list(tc.eval_seeds))
         if n_eval is None:  # never evaluated, or the evaluation was interrupted: (re)do it
             n_eval = _evaluate_saved(cfg, path, use_saved_config=False, llm_stats=llm)
+            _write_llm_counts(path, llm)
+        else:
+            llm = _read_llm_counts(path, llm)
         return {"uav_steps": state.uav_steps, "episodes": state.episodes_rows, "eval_episodes": n_eval,
                 "wall_time_s": 0.0, "run_dir": str(path), "already_complete": True, "llm": llm,
                 **llm_health(llm, max_frac)}
@@ -388,8 +392,33 @@ def _train(cfg, path: Path, t0: float) -> dict:
     vec.close()
     reporter.message(f"[train {cfg.method.name}] done: {model.num_timesteps} UAV steps, {stats.summary()}")
     n_eval = evaluate_model(cfg, model, path, llm_stats=llm, breakers=breakers)
+    _write_llm_counts(path, llm)
     return {"uav_steps": int(model.num_timesteps), "episodes": int(stats.episodes), "eval_episodes": n_eval,
             "wall_time_s": time.perf_counter() - t0, "run_dir": str(path), "llm": llm, **llm_health(llm, max_frac)}
+
+
+LLM_COUNTS = "llm_counts.json"  # the tiers' call counts of training + evaluation, for a later resume's summary
+
+
+def _write_llm_counts(path: Path, llm: dict) -> None:
+    """Record the finished run's LLM counts (the checkpoint holds training's only: it is written
+    before the evaluation), so a resume of the completed run reports the same summary."""
+    import json
+
+    try:
+        write_atomic(path / LLM_COUNTS, json.dumps(llm, sort_keys=True, default=float))
+    except OSError:  # a summary aid, never worth failing a finished run for
+        pass
+
+
+def _read_llm_counts(path: Path, default: dict) -> dict:
+    import json
+
+    try:
+        data = json.loads((path / LLM_COUNTS).read_text())
+    except (OSError, ValueError):
+        return default
+    return data if isinstance(data, dict) else default
 
 
 def check_completed_csvs(path: Path, state: CheckpointState) -> None:
@@ -478,7 +507,11 @@ def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | Non
                     count[1] = 0
                     if hasattr(model, "reset_acting_state"):
                         model.reset_acting_state()
-                    rows = rollout(CountingEnv(env, on_step), greedy_act(model), int(seed), n_steps, trajectory=traj)
+                    act = greedy_act(model)
+                    eps = float(tc.get("eval_motion_epsilon", 0.0))
+                    if eps > 0.0:  # a diagnostic, off by default: the greedy policy is what is evaluated
+                        act = motion_dither_act(act, eps, env.num_primitives, env.num_nodes, seed=int(seed))
+                    rows = rollout(CountingEnv(env, on_step), act, int(seed), n_steps, trajectory=traj)
                     count[0] += 1
                     rec.meta["seed"] = int(seed)
                     rec.add(rows)
@@ -503,8 +536,9 @@ def evaluate_model(cfg, model, run_dir: str | os.PathLike, llm_stats: dict | Non
 EVAL_KNOBS = ("train.eval_seeds", "train.eval_duration_s", "train.eval_trajectory", "train.torch_threads",
               "train.device", "train.progress", "train.log_every_s")
 
-#: Learner keys that act when the policy acts (factory.configure_acting), so an evaluation can change them.
-EVAL_ACTING_LEARNER = ("learner.shield.", "learner.tele_")
+#: Keys that act when the policy acts (factory.configure_acting, the evaluation's motion dither), so an
+#: evaluation in another setting can change them.
+EVAL_ACTING_LEARNER = ("learner.shield.", "learner.tele_", "train.eval_motion_epsilon")
 
 #: Keys an evaluation in another setting cannot change, and why (the others are applied, then checked
 #: against the saved model's observation and action spaces).
@@ -513,7 +547,7 @@ EVAL_FIXED = (
     ("learner.", ("the learner's architecture and training keys are the saved model's; only learner.shield.* "
                   "and learner.tele_* act at evaluation")),
     ("train.", ("a training key does not act in an evaluation (train.eval_seeds, eval_duration_s, "
-                "eval_trajectory, torch_threads, device, progress, log_every_s do)")),
+                "eval_trajectory, eval_motion_epsilon, torch_threads, device, progress, log_every_s do)")),
     ("seed", "an evaluation flies train.eval_seeds"),
     ("resume", "not an evaluation setting"),
     ("overwrite", "not an evaluation setting"),
@@ -605,7 +639,7 @@ def _saved_config(cfg, path: Path):
     if saved is None:
         return cfg
     OmegaConf.set_struct(saved, False)
-    for key in ("eval_seeds", "eval_duration_s", "eval_trajectory", "torch_threads", "device"):
+    for key in ("eval_seeds", "eval_duration_s", "eval_trajectory", "torch_threads", "device", "eval_motion_epsilon"):
         if key in cfg.train:
             saved.train[key] = cfg.train[key]
     return saved

@@ -113,6 +113,28 @@ def greedy_act(model) -> Callable[[np.ndarray], np.ndarray]:
     return lambda obs: model.predict(obs, deterministic=True)[0]
 
 
+def motion_dither_act(act: Callable[[np.ndarray], np.ndarray], epsilon: float, num_primitives: int,
+                      num_nodes: int, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]:
+    """``act`` with each UAV's motion primitive replaced by a uniformly random one with probability
+    ``epsilon`` (its own coin per UAV and step), the node choice kept: the motion noise of the end of
+    training (exploration_final_eps) without its random handovers. A diagnostic of greedy fixed
+    points (a UAV that hovers short of its target because hovering leaves its observation unchanged).
+
+    Actions are ``a = primitive * num_nodes + node`` (``env.actions.HybridActionCodec``).
+    """
+    rng = np.random.default_rng(seed)
+
+    def dithered(obs: np.ndarray) -> np.ndarray:
+        a = np.asarray(act(obs), dtype=np.int64).copy()
+        coin = rng.random(a.shape[0]) < epsilon
+        if coin.any():
+            node = a[coin] % num_nodes
+            a[coin] = rng.integers(num_primitives, size=int(coin.sum())) * num_nodes + node
+        return a
+
+    return dithered
+
+
 def random_act(n_actions: int, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]:
     """Uniformly random actions (the baseline the learners must beat)."""
     rng = np.random.default_rng(seed)
