@@ -252,8 +252,7 @@ def test_warning_zone_penalty_hand_computed(cfg):
     rho_crash * crash - 10 * (1 - d_nn / (3 d_safe))+ with d_safe = 5 m."""
     from omegaconf import OmegaConf
 
-    rm = RewardModel(OmegaConf.merge(cfg.env.reward, {"proximity_penalty": -10.0, "proximity_horizon_s": 0.0,
-                                                      "proximity_of": "state"}))
+    rm = RewardModel(OmegaConf.merge(cfg.env.reward, {"proximity_penalty": -10.0, "proximity_horizon_s": 0.0}))
     depth = rm.proximity(np.array([2.0, 5.0, 10.0, 15.0, 40.0, np.inf]), 5.0)
     np.testing.assert_allclose(depth, [1 - 2 / 15, 2 / 3, 1 / 3, 0.0, 0.0, 0.0])
     v = rm.vector(np.zeros(2), np.zeros(2), np.array([1.0, 0.0]), rm.proximity(np.array([4.0, 10.0]), 5.0))

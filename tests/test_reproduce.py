@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from hetnet_uav.analysis.results import read_entry_meta
-from hetnet_uav.experiment import reproduce as rp
+from hetnet_uav.cli import reproduce as rp
 
 ROOT = Path(__file__).resolve().parents[1]
 

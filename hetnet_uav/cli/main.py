@@ -689,8 +689,8 @@ def main(argv: List[str] | None = None) -> int:
         return _cmd_hydra(command, rest)
     if command == "figures":
         return _cmd_figures(rest)
-    if command == "reproduce":  # plain argparse (experiment/reproduce.py)
-        from hetnet_uav.experiment.reproduce import main as reproduce
+    if command == "reproduce":  # plain argparse (cli/reproduce.py)
+        from hetnet_uav.cli.reproduce import main as reproduce
 
         return reproduce(rest)
     return _cmd_bench(rest)
