@@ -15,6 +15,29 @@ from __future__ import annotations
 import numpy as np
 
 
+def _listed_pairs(pos_m, vel_mps, idx, present, rows):
+    """Positions, velocities, the rows ``own (R,)``, ``present (R, K)`` and the neighbour index
+    ``j (R, K)`` with absent neighbours pointing at the UAV itself (r = v = 0 there)."""
+    pos = np.asarray(pos_m, dtype=np.float64)
+    vel = np.asarray(vel_mps, dtype=np.float64)
+    idx = np.asarray(idx)
+    present = np.asarray(present, dtype=bool) & (idx >= 0)
+    own = np.arange(pos.shape[0]) if rows is None else np.asarray(rows, dtype=np.int64)
+    idx, present = idx[own], present[own]
+    return pos, vel, own, present, np.where(present, idx, own[:, None])
+
+
+def _closest(r: np.ndarray, v: np.ndarray, horizon_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(…, 3), (…, 3) -> t* (…), d* (…)``: t* = clip(-r.v / |v|^2, 0, T_h), d* = |r + v t*|."""
+    vv = np.einsum("...k,...k->...", v, v)
+    rv = np.einsum("...k,...k->...", r, v)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(vv > 1e-12, -rv / vv, 0.0)
+    t = np.clip(t, 0.0, float(horizon_s))
+    gap = r + v * t[..., None]
+    return t, np.sqrt(np.einsum("...k,...k->...", gap, gap))
+
+
 def closest_approach(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, present: np.ndarray,
                      horizon_s: float, rows: np.ndarray | None = None,
                      own_vel_mps: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -29,23 +52,11 @@ def closest_approach(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, pr
         set-point of the primitive it chose) instead of its own row of ``vel_mps``.
     :return: ``t_star_s (R, K)`` in [0, T_h] (0 where absent) and ``miss_m (R, K)`` (inf where absent).
     """
-    pos = np.asarray(pos_m, dtype=np.float64)
-    vel = np.asarray(vel_mps, dtype=np.float64)
-    idx = np.asarray(idx)
-    present = np.asarray(present, dtype=bool) & (idx >= 0)
-    own = np.arange(pos.shape[0]) if rows is None else np.asarray(rows, dtype=np.int64)
-    idx, present = idx[own], present[own]
-    j = np.where(present, idx, own[:, None])  # absent -> self: r = v = 0
+    pos, vel, own, present, j = _listed_pairs(pos_m, vel_mps, idx, present, rows)
     r = pos[j] - pos[own, None, :]
     mine = vel[own] if own_vel_mps is None else np.asarray(own_vel_mps, dtype=np.float64)
     v = np.where(present[:, :, None], vel[j] - mine[:, None, :], 0.0)
-    vv = np.einsum("ijk,ijk->ij", v, v)
-    rv = np.einsum("ijk,ijk->ij", r, v)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(vv > 1e-12, -rv / vv, 0.0)
-    t = np.clip(t, 0.0, float(horizon_s))
-    gap = r + v * t[:, :, None]
-    miss = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap))
+    t, miss = _closest(r, v, horizon_s)
     return np.where(present, t, 0.0), np.where(present, miss, np.inf)
 
 
@@ -60,23 +71,11 @@ def primitive_clearance(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray,
     :param primitive_velocity_mps: ``(P, 3)`` set-point velocities [m/s]; other parameters as
         :func:`closest_approach`.
     """
-    pos = np.asarray(pos_m, dtype=np.float64)
-    vel = np.asarray(vel_mps, dtype=np.float64)
+    pos, vel, own, present, j = _listed_pairs(pos_m, vel_mps, idx, present, rows)
     vp = np.asarray(primitive_velocity_mps, dtype=np.float64)
-    idx = np.asarray(idx)
-    present = np.asarray(present, dtype=bool) & (idx >= 0)
-    own = np.arange(pos.shape[0]) if rows is None else np.asarray(rows, dtype=np.int64)
-    idx, present = idx[own], present[own]
-    j = np.where(present, idx, own[:, None])
     r = (pos[j] - pos[own, None, :])[:, None, :, :]  # (R, 1, K, 3)
     v = vel[j][:, None, :, :] - vp[None, :, None, :]  # (R, P, K, 3): neighbour minus own set-point
-    vv = np.einsum("ipkd,ipkd->ipk", v, v)
-    rv = np.einsum("ipkd,ipkd->ipk", np.broadcast_to(r, v.shape), v)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(vv > 1e-12, -rv / vv, 0.0)
-    t = np.clip(t, 0.0, float(horizon_s))
-    gap = r + v * t[..., None]
-    miss = np.sqrt(np.einsum("ipkd,ipkd->ipk", gap, gap))
+    _, miss = _closest(np.broadcast_to(r, v.shape), v, horizon_s)
     miss = np.where(present[:, None, :], miss, np.inf)
     return miss.min(axis=2) if miss.shape[2] else np.full(miss.shape[:2], np.inf)
 
