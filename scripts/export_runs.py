@@ -35,8 +35,8 @@ def main() -> None:
         cfg = OmegaConf.load(run / "run_config.yaml")
         over = [f"method={cfg.method.name}", f"seed={cfg.seed}", f"train={cfg.train.profile}"]
         extra = OmegaConf.to_container(cfg).get("hydra_overrides") if "hydra_overrides" in cfg else None
-        # the run's finish: its model's modification time (job_status.json records no date)
-        finished = datetime.datetime.fromtimestamp((run / "model.zip").stat().st_mtime, datetime.timezone.utc)
+        # the run's finish: its evaluation file's modification time (job_status.json records no date)
+        finished = datetime.datetime.fromtimestamp((run / "eval.csv").stat().st_mtime, datetime.timezone.utc)
         prov = {"commit": a.commit, "command": "uav-hier train " + " ".join(over + (extra or [])),
                 "overrides": over, "finished": finished.isoformat(timespec="seconds")}
         export_run(run, a.results / "runs" / run.name, provenance=prov)
