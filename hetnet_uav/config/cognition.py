@@ -52,7 +52,7 @@ class CognitionConfig:
     t_edge_s: float = bounded(ge=0.0)  # t_edge, edge inference latency
     t_cloud_s: float = bounded(ge=0.0)  # t_cloud, HAPS inference + transmission latency
     rho_thresh: float = bounded()  # reflection trigger threshold on interval reward
-    memory_k: int = bounded(ge=0, le=100)  # K few-shot examples
+    memory_k: int = bounded(ge=1, le=100)  # K few-shot examples (validate.py: 0 is refused)
     memory_size: int = bounded(ge=1)  # D^m capacity per UAV [experiences]
     trigger: str = bounded(choices=["threshold", "always"])
     latency_mode: str = bounded(choices=["modeled", "measured"])
