@@ -84,22 +84,11 @@ def convergence_table(
         for metric in metrics:
             fits = [last_third_change(run_bins(r), metric) for r in group]
             fits = [f for f in fits if np.isfinite(f[0])]
+            key = {"method": method, "num_uavs": m, "num_tbs": b, "cross_tier": xt, "metric": metric}
             if not fits:
-                rows.append(
-                    {
-                        "method": method,
-                        "num_uavs": m,
-                        "num_tbs": b,
-                        "cross_tier": xt,
-                        "metric": metric,
-                        "n_seeds": 0,
-                        "level": math.nan,
-                        "change": math.nan,
-                        "ci95": math.nan,
-                        "flat": False,
-                        "verdict": f"too few training episodes in the last third (< {MIN_BINS} bins)",
-                    }
-                )
+                rows.append({**key, "n_seeds": 0, "level": math.nan, "change": math.nan, "ci95": math.nan,
+                             "flat": False,
+                             "verdict": f"too few training episodes in the last third (< {MIN_BINS} bins)"})
                 continue
             if len(fits) >= 2:
                 change, half, n = mean_ci([f[0] for f in fits])
@@ -111,21 +100,8 @@ def convergence_table(
             flat = bool(in_ci or small)
             trend = "rising" if change > 0 else "falling"
             verdict = "flat" if flat else f"not flat: still {trend}"
-            rows.append(
-                {
-                    "method": method,
-                    "num_uavs": m,
-                    "num_tbs": b,
-                    "cross_tier": xt,
-                    "metric": metric,
-                    "n_seeds": n,
-                    "level": level,
-                    "change": change,
-                    "ci95": half,
-                    "flat": flat,
-                    "verdict": verdict,
-                }
-            )
+            rows.append({**key, "n_seeds": n, "level": level, "change": change, "ci95": half, "flat": flat,
+                         "verdict": verdict})
     return pd.DataFrame(
         rows,
         columns=[
