@@ -133,3 +133,20 @@ def test_action_term_prices_the_chosen_primitive_at_once():
     assert _step(_head_on_env(), "hover", "+x") == pytest.approx([0.0, 0.0], abs=1e-9)
     off = _step(_head_on_env("env.reward.approach_closing_only=false"), "-x", "-x")
     assert off[0] == pytest.approx(0.0)  # t* = 0, d* = 24.2 m: beyond the reach either way
+
+
+@pytest.mark.parametrize("m,k", [(1, 4), (3, 2), (40, 4), (1000, 6)])
+def test_compiled_primitive_clearance_equals_the_numpy_reference(m, k):
+    from hetnet_uav.env.approach import primitive_clearance_reference
+
+    rng = np.random.default_rng(m)
+    pos = rng.uniform(0.0, 50.0, (m, 3))
+    vel = rng.normal(0.0, 8.0, (m, 3))
+    idx = rng.integers(-1, m, (m, k))
+    present = rng.random((m, k)) < 0.8
+    fast = primitive_clearance(pos, vel, idx, present, PRIMITIVES, 2.0)
+    ref = primitive_clearance_reference(pos, vel, idx, present, PRIMITIVES, 2.0)
+    assert np.array_equal(np.isinf(fast), np.isinf(ref))
+    np.testing.assert_allclose(fast[np.isfinite(ref)], ref[np.isfinite(ref)], rtol=1e-12, atol=1e-9)
+    rows = np.array([m - 1, 0])
+    np.testing.assert_array_equal(primitive_clearance(pos, vel, idx, present, PRIMITIVES, 2.0, rows), fast[rows])

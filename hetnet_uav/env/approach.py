@@ -60,10 +60,69 @@ def closest_approach(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, pr
     return np.where(present, t, 0.0), np.where(present, miss, np.inf)
 
 
+def _clearance_loop(pos, vel, own, present, j, vp, horizon_s, out):  # pragma: no cover - compiled
+    """Compiled body of :func:`primitive_clearance`: ``out (R, P)`` [m] (inf: no neighbour)."""
+    for i in range(own.shape[0]):
+        m = own[i]
+        for p in range(vp.shape[0]):
+            best = np.inf
+            for k in range(j.shape[1]):
+                if not present[i, k]:
+                    continue
+                n = j[i, k]
+                rx, ry, rz = pos[n, 0] - pos[m, 0], pos[n, 1] - pos[m, 1], pos[n, 2] - pos[m, 2]
+                vx, vy, vz = vel[n, 0] - vp[p, 0], vel[n, 1] - vp[p, 1], vel[n, 2] - vp[p, 2]
+                vv = vx * vx + vy * vy + vz * vz
+                t = -(rx * vx + ry * vy + rz * vz) / vv if vv > 1e-12 else 0.0
+                t = min(max(t, 0.0), horizon_s)
+                gx, gy, gz = rx + vx * t, ry + vy * t, rz + vz * t
+                d = np.sqrt(gx * gx + gy * gy + gz * gz)
+                if d < best:
+                    best = d
+            out[i, p] = best
+
+
+try:
+    from numba import njit
+
+    _clearance_kernel = njit(cache=True)(_clearance_loop)
+except ImportError:  # numba is a dependency; the reference serves without it
+    _clearance_kernel = None
+
+
 def primitive_clearance(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, present: np.ndarray,
                         primitive_velocity_mps: np.ndarray, horizon_s: float,
                         rows: np.ndarray | None = None) -> np.ndarray:
     """``(R, P)`` smallest predicted closest approach [m] to an observed neighbour over T_h if
+    the UAV flew primitive p's set-point velocity and every neighbour kept its velocity
+    (inf when no neighbour is observed): the separation rule of ``method=scripted`` and of the
+    shield, as numbers the policy can read instead of a rule that overrides it.
+
+    One compiled pass over (UAV, primitive, neighbour), equal to
+    :func:`primitive_clearance_reference` (the numpy form: one (R, P, K, 3) array, ~20x slower
+    at M = 1000).
+
+    :param primitive_velocity_mps: ``(P, 3)`` set-point velocities [m/s]; other parameters as
+        :func:`closest_approach`.
+    """
+    if _clearance_kernel is None:
+        return primitive_clearance_reference(pos_m, vel_mps, idx, present, primitive_velocity_mps, horizon_s, rows)
+    pos, vel, own, present, j = _listed_pairs(pos_m, vel_mps, idx, present, rows)
+    vp = np.ascontiguousarray(primitive_velocity_mps, dtype=np.float64)
+    out = np.empty((own.shape[0], vp.shape[0]))
+    _clearance_kernel(np.ascontiguousarray(pos), np.ascontiguousarray(vel), np.ascontiguousarray(own, dtype=np.int64),
+                      np.ascontiguousarray(present), np.ascontiguousarray(j, dtype=np.int64), vp, float(horizon_s),
+                      out)
+    return out
+
+
+def primitive_clearance_reference(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, present: np.ndarray,
+                        primitive_velocity_mps: np.ndarray, horizon_s: float,
+                        rows: np.ndarray | None = None) -> np.ndarray:
+    """Reference form of :func:`primitive_clearance` (one (R, P, K, 3) array of relative
+    velocities; the fast path is tested equal to it).
+
+    ``(R, P)`` smallest predicted closest approach [m] to an observed neighbour over T_h if
     the UAV flew primitive p's set-point velocity and every neighbour kept its velocity
     (inf when no neighbour is observed): the separation rule of ``method=scripted`` and of the
     shield, as numbers the policy can read instead of a rule that overrides it.
