@@ -35,13 +35,19 @@ def test_layer_contract_is_kept():
     assert "2 kept, 0 broken" in out.stdout
 
 
+def _lint_with(tmp_path, module: str, text: str):
+    """Lint a copy of the package with ``text`` appended to ``module`` (a path under hetnet_uav/)."""
+    _copy_package(tmp_path)
+    path = tmp_path / "hetnet_uav" / module
+    path.write_text(path.read_text() + text)
+    return _lint(tmp_path)
+
+
 def test_an_upward_import_breaks_the_contract(tmp_path):
     # A copy of the package where env imports learn (a layer above it): the same check must fail
     # and name the import, so a green test above means the contract is really read.
-    _copy_package(tmp_path)
-    core = tmp_path / "hetnet_uav" / "env" / "core.py"
-    core.write_text(core.read_text() + "\n\ndef _upward():\n    from hetnet_uav.learn import factory  # noqa\n")
-    out = _lint(tmp_path)
+    planted = "\n\ndef _upward():\n    from hetnet_uav.learn import factory  # noqa\n"
+    out = _lint_with(tmp_path, "env/core.py", planted)
     assert out.returncode == 1, out.stdout + out.stderr
     assert "1 kept, 1 broken" in out.stdout
     assert "hetnet_uav.env.core -> hetnet_uav.learn.factory" in out.stdout
@@ -50,10 +56,8 @@ def test_an_upward_import_breaks_the_contract(tmp_path):
 def test_the_neighbour_search_import_circle_stays_closed(tmp_path):
     # env.kernels importing the observation again (the circle env.neighbours ended) breaks the
     # env contract
-    _copy_package(tmp_path)
-    kern = tmp_path / "hetnet_uav" / "env" / "kernels.py"
-    kern.write_text(kern.read_text() + "\n\ndef _circle():\n    from .observation import ObservationBuilder  # noqa\n")
-    out = _lint(tmp_path)
+    planted = "\n\ndef _circle():\n    from .observation import ObservationBuilder  # noqa\n"
+    out = _lint_with(tmp_path, "env/kernels.py", planted)
     assert out.returncode == 1, out.stdout + out.stderr
     assert "1 kept, 1 broken" in out.stdout
     assert "hetnet_uav.env.kernels -> hetnet_uav.env.observation" in out.stdout

@@ -106,19 +106,20 @@ def primitive_clearance(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray,
         :func:`closest_approach`.
     """
     if _clearance_kernel is None:
-        return primitive_clearance_reference(pos_m, vel_mps, idx, present, primitive_velocity_mps, horizon_s, rows)
+        return primitive_clearance_reference(pos_m, vel_mps, idx, present, primitive_velocity_mps, horizon_s,
+                                             rows)
     pos, vel, own, present, j = _listed_pairs(pos_m, vel_mps, idx, present, rows)
     vp = np.ascontiguousarray(primitive_velocity_mps, dtype=np.float64)
     out = np.empty((own.shape[0], vp.shape[0]))
-    _clearance_kernel(np.ascontiguousarray(pos), np.ascontiguousarray(vel), np.ascontiguousarray(own, dtype=np.int64),
-                      np.ascontiguousarray(present), np.ascontiguousarray(j, dtype=np.int64), vp, float(horizon_s),
-                      out)
+    c = np.ascontiguousarray
+    _clearance_kernel(c(pos), c(vel), c(own, dtype=np.int64), c(present), c(j, dtype=np.int64), vp,
+                      float(horizon_s), out)
     return out
 
 
-def primitive_clearance_reference(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, present: np.ndarray,
-                        primitive_velocity_mps: np.ndarray, horizon_s: float,
-                        rows: np.ndarray | None = None) -> np.ndarray:
+def primitive_clearance_reference(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray,
+                                  present: np.ndarray, primitive_velocity_mps: np.ndarray, horizon_s: float,
+                                  rows: np.ndarray | None = None) -> np.ndarray:
     """Reference form of :func:`primitive_clearance` (one (R, P, K, 3) array of relative
     velocities; the fast path is tested equal to it).
 
