@@ -150,3 +150,22 @@ def test_compiled_primitive_clearance_equals_the_numpy_reference(m, k):
     np.testing.assert_allclose(fast[np.isfinite(ref)], ref[np.isfinite(ref)], rtol=1e-12, atol=1e-9)
     rows = np.array([m - 1, 0])
     np.testing.assert_array_equal(primitive_clearance(pos, vel, idx, present, PRIMITIVES, 2.0, rows), fast[rows])
+
+
+@pytest.mark.parametrize("m,k", [(1, 4), (3, 2), (40, 4), (1000, 6)])
+def test_compiled_closest_approach_equals_the_numpy_reference(m, k):
+    from hetnet_uav.env.approach import closest_approach_reference
+
+    rng = np.random.default_rng(m)
+    pos = rng.uniform(0.0, 50.0, (m, 3))
+    vel = rng.normal(0.0, 8.0, (m, 3))
+    idx = rng.integers(-1, m, (m, k))
+    present = rng.random((m, k)) < 0.8
+    rows = np.arange(m)[::-1].copy()
+    mine = PRIMITIVES[rng.integers(0, 7, m)]  # the chosen primitives' set-points (the action term)
+    for kwargs in ({}, {"rows": rows}, {"own_vel_mps": mine}):
+        t, d = closest_approach(pos, vel, idx, present, 2.0, **kwargs)
+        t_ref, d_ref = closest_approach_reference(pos, vel, idx, present, 2.0, **kwargs)
+        np.testing.assert_allclose(t, t_ref, rtol=1e-12, atol=1e-12)
+        assert np.array_equal(np.isinf(d), np.isinf(d_ref))
+        np.testing.assert_allclose(d[np.isfinite(d_ref)], d_ref[np.isfinite(d_ref)], rtol=1e-12, atol=1e-9)

@@ -38,10 +38,51 @@ def _closest(r: np.ndarray, v: np.ndarray, horizon_s: float) -> tuple[np.ndarray
     return t, np.sqrt(np.einsum("...k,...k->...", gap, gap))
 
 
+def _approach_loop(pos, vel, own, present, j, mine, horizon_s, t_out, d_out):  # pragma: no cover - compiled
+    """Compiled body of :func:`closest_approach`: ``t_out, d_out (R, K)``."""
+    for i in range(own.shape[0]):
+        m = own[i]
+        for k in range(j.shape[1]):
+            if not present[i, k]:
+                t_out[i, k] = 0.0
+                d_out[i, k] = np.inf
+                continue
+            n = j[i, k]
+            rx, ry, rz = pos[n, 0] - pos[m, 0], pos[n, 1] - pos[m, 1], pos[n, 2] - pos[m, 2]
+            vx, vy, vz = vel[n, 0] - mine[i, 0], vel[n, 1] - mine[i, 1], vel[n, 2] - mine[i, 2]
+            vv = vx * vx + vy * vy + vz * vz
+            t = -(rx * vx + ry * vy + rz * vz) / vv if vv > 1e-12 else 0.0
+            t = min(max(t, 0.0), horizon_s)
+            gx, gy, gz = rx + vx * t, ry + vy * t, rz + vz * t
+            t_out[i, k] = t
+            d_out[i, k] = np.sqrt(gx * gx + gy * gy + gz * gz)
+
+
 def closest_approach(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, present: np.ndarray,
                      horizon_s: float, rows: np.ndarray | None = None,
                      own_vel_mps: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Time and distance of the closest approach to each listed neighbour.
+    """Time and distance of the closest approach to each listed neighbour (one compiled pass,
+    equal to :func:`closest_approach_reference`, whose docstring has the parameters).
+
+    :return: ``t_star_s (R, K)`` in [0, T_h] (0 where absent) and ``miss_m (R, K)`` (inf where absent).
+    """
+    if _approach_kernel is None:
+        return closest_approach_reference(pos_m, vel_mps, idx, present, horizon_s, rows, own_vel_mps)
+    pos, vel, own, present, j = _listed_pairs(pos_m, vel_mps, idx, present, rows)
+    mine = vel[own] if own_vel_mps is None else np.asarray(own_vel_mps, dtype=np.float64)
+    t_out, d_out = np.empty(j.shape), np.empty(j.shape)
+    c = np.ascontiguousarray
+    _approach_kernel(c(pos), c(vel), c(own, dtype=np.int64), c(present), c(j, dtype=np.int64), c(mine),
+                     float(horizon_s), t_out, d_out)
+    return t_out, d_out
+
+
+def closest_approach_reference(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, present: np.ndarray,
+                     horizon_s: float, rows: np.ndarray | None = None,
+                     own_vel_mps: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Reference form of :func:`closest_approach` (numpy; the compiled pass is tested equal to it).
+
+    Time and distance of the closest approach to each listed neighbour.
 
     :param pos_m: ``(M, 3)`` positions [m]; :param vel_mps: ``(M, 3)`` velocities [m/s].
     :param idx: ``(M, K)`` neighbour indices (-1: none); :param present: ``(M, K)`` bool, the
@@ -86,8 +127,9 @@ try:
     from numba import njit
 
     _clearance_kernel = njit(cache=True)(_clearance_loop)
-except ImportError:  # numba is a dependency; the reference serves without it
-    _clearance_kernel = None
+    _approach_kernel = njit(cache=True)(_approach_loop)
+except ImportError:  # numba is a dependency; the references serve without it
+    _clearance_kernel = _approach_kernel = None
 
 
 def primitive_clearance(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, present: np.ndarray,
