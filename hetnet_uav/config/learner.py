@@ -46,6 +46,7 @@ class LearnerConfig:
     exploration_final_eps: float = bounded(ge=0.0, le=1.0)
     net_arch: List[int] = bounded(default_factory=lambda: [256, 256], ge=1, min_length=1)  # hidden layer widths
     max_grad_norm: float = bounded(gt=0.0)
+    deploy_average_uav_steps: float = bounded(0.0, ge=0.0)  # deployed greedy policy: running average of the online weights over this many UAV transitions (0: the online network)
     # Envelope MORL only
     num_sample_weights: int = bounded(1, ge=1)
     homotopy_initial: float = bounded(0.0, ge=0.0, le=1.0)

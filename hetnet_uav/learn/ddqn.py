@@ -26,6 +26,7 @@ from stable_baselines3.dqn.policies import DQNPolicy, QNetwork
 from torch import nn
 from torch.nn import functional as F
 
+from .averaging import DeployedAverageMixin, DeployedNetPolicyMixin
 from .exploration import CachedModeMixin, TargetSyncMixin, as_obs_batch, epsilon_greedy, replay_too_small
 from .handover import TimeToTriggerMixin
 from .shield import ShieldMixin
@@ -96,12 +97,15 @@ class FactoredQNetwork(QNetwork):
         return (v[:, :, None] + a_mot[:, :, None] + a_tele[:, None, :]).reshape(-1, p * n)
 
 
-class DDQNPolicy(CachedModeMixin, DQNPolicy):
+class DDQNPolicy(DeployedNetPolicyMixin, CachedModeMixin, DQNPolicy):
     """SB3's ``DQNPolicy`` (MLP Q-network + target network) with a cached training mode.
 
     :param action_factors: ``(P, N)``: use :class:`FactoredQNetwork` (``learner.q_head=factored``);
         None: SB3's flat MLP head.
     :param motion_columns: observation columns for the factored head's motion branch only.
+
+    Beside SB3's ``q_net`` and ``q_net_target`` it holds ``q_net_deploy``, the running average
+    of the online weights that the deployed greedy policy uses (``learn/averaging.py``).
     """
 
     def __init__(self, *args, action_factors=None, motion_columns=(), **kwargs):
@@ -144,7 +148,7 @@ def double_dqn_target(
     return rewards + (1.0 - dones) * discounts * next_q
 
 
-class DoubleDQN(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
+class DoubleDQN(DeployedAverageMixin, TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
     """SB3 DQN with the Double-DQN target; every constructor argument is SB3's.
 
     One network is shared by all VecEnv slots (UAVs): each UAV transition goes into the
@@ -160,8 +164,9 @@ class DoubleDQN(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
     #: units of the network objective when the edge tier changes alpha (``learner.tele_hysteresis_scale``)
     tele_hysteresis_alpha2: tuple[int, float] | None = None
 
-    def greedy_actions(self, observation) -> np.ndarray:
-        """``argmax_a Q_online(s, a)`` for ``observation (n, D)`` or ``(D,)`` (fast path of SB3's predict).
+    def greedy_actions(self, observation, deployed: bool = False) -> np.ndarray:
+        """``argmax_a Q(s, a)`` for ``observation (n, D)`` or ``(D,)`` (fast path of SB3's predict), Q the
+        online network or, with ``deployed``, the deployed average (:meth:`deployed_net`).
 
         With the factored head and ``tele_hysteresis = h > 0`` the node is chosen like a 3GPP A3
         event on the learned advantage: the UAV leaves its serving node c only for a node c' with
@@ -169,10 +174,11 @@ class DoubleDQN(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
         """
         obs, single = as_obs_batch(observation, self.observation_space.shape[0])
         self.policy.set_training_mode(False)
+        net = self.deployed_net() if deployed else self.q_net
         with th.no_grad():
             x = th.as_tensor(obs, device=self.device)
-            if self.tele_hysteresis > 0 and self.serving_obs_slice is not None and hasattr(self.q_net, "heads"):
-                _, a_mot, a_tele = self.q_net.heads(x)
+            if self.tele_hysteresis > 0 and self.serving_obs_slice is not None and hasattr(net, "heads"):
+                _, a_mot, a_tele = net.heads(x)
                 start, n = self.serving_obs_slice
                 serving = x[:, start:start + n].argmax(dim=1, keepdim=True)
                 best = a_tele.argmax(dim=1, keepdim=True)
@@ -184,15 +190,15 @@ class DoubleDQN(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
                 node = th.where(gap > h, best, serving)
                 action = (a_mot.argmax(dim=1, keepdim=True) * n + node).squeeze(1).cpu().numpy()
             else:
-                action = self.q_net(x).argmax(dim=1).cpu().numpy()
+                action = net(x).argmax(dim=1).cpu().numpy()
         return action[0] if single else action
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
-        """Greedy actions ``(n,)``; with ``deterministic=False`` each slot explores with
-        probability ``exploration_rate`` on its own (SB3 draws one coin per batch); with
-        ``deterministic=True`` node requests pass the time-to-trigger (if any). The
-        separation shield (if any) comes last."""
-        action = self.greedy_actions(observation)
+        """Greedy actions ``(n,)``; with ``deterministic=False`` (training) on the online network,
+        each slot exploring with probability ``exploration_rate`` on its own (SB3 draws one coin
+        per batch); with ``deterministic=True`` (the deployed policy) on the deployed average,
+        node requests passing the time-to-trigger (if any). The separation shield (if any) comes last."""
+        action = self.greedy_actions(observation, deployed=deterministic)
         if deterministic:
             action = self.apply_time_to_trigger(observation, action)
         else:
@@ -225,6 +231,7 @@ class DoubleDQN(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
             th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
             self.policy.optimizer.step()
             self._sync_target(self._n_updates + i + 1)
+            self._update_deployed(self._n_updates + i + 1)
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", float(th.stack(losses).mean()))  # one sync per call

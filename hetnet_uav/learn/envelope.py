@@ -38,6 +38,7 @@ from stable_baselines3.dqn.policies import DQNPolicy
 from torch import nn
 from torch.nn import functional as F
 
+from .averaging import DeployedAverageMixin, DeployedNetPolicyMixin
 from .exploration import CachedModeMixin, TargetSyncMixin, as_obs_batch, epsilon_greedy, replay_too_small
 from .handover import TimeToTriggerMixin
 from .shield import ShieldMixin
@@ -225,7 +226,7 @@ class FactoredVectorQNetwork(VectorQNetwork):
         return data
 
 
-class EnvelopePolicy(CachedModeMixin, DQNPolicy):
+class EnvelopePolicy(DeployedNetPolicyMixin, CachedModeMixin, DQNPolicy):
     """DQN policy whose two networks are :class:`VectorQNetwork`; acts greedily on ``w . Q(s, w)``.
 
     :param reward_dim: K objectives.
@@ -248,22 +249,24 @@ class EnvelopePolicy(CachedModeMixin, DQNPolicy):
         return VectorQNetwork(reward_dim=self.reward_dim, **net_args).to(self.device)
 
     def greedy_actions(self, obs: th.Tensor, weights: th.Tensor, serving: th.Tensor | None = None,
-                       hysteresis: float = 0.0) -> th.Tensor:
+                       hysteresis: float = 0.0, net: nn.Module | None = None) -> th.Tensor:
         """``argmax_a w . Q(s, a, w)`` ``(B,)`` for ``obs (B, D)`` and ``weights (B, K)``.
 
         With the factored head, ``serving (B, 1)`` node indices and ``hysteresis = h > 0`` the node
         is chosen as DDQN's (an A3 event on the scalarized node advantage ``w . A_tele``): leave the
-        serving node only for one better by more than h.
+        serving node only for one better by more than h. ``net``: the network to act on (default
+        the online ``q_net``; the deployed policy passes ``q_net_deploy``).
         """
-        if hysteresis > 0 and serving is not None and isinstance(self.q_net, FactoredVectorQNetwork):
-            _, a_mot, a_tele = self.q_net.heads(obs, weights)
+        net = self.q_net if net is None else net
+        if hysteresis > 0 and serving is not None and isinstance(net, FactoredVectorQNetwork):
+            _, a_mot, a_tele = net.heads(obs, weights)
             mot = th.einsum("bpk,bk->bp", a_mot, weights)
             tele = th.einsum("bck,bk->bc", a_tele, weights)
             best = tele.argmax(dim=1, keepdim=True)
             gap = tele.gather(1, best) - tele.gather(1, serving)
             node = th.where(gap > hysteresis, best, serving)
             return (mot.argmax(dim=1, keepdim=True) * tele.shape[1] + node).squeeze(1)
-        q = self.q_net(obs, weights)
+        q = net(obs, weights)
         return th.einsum("bak,bk->ba", q, weights).argmax(dim=1)
 
     def _predict(self, obs, deterministic: bool = True) -> th.Tensor:
@@ -326,7 +329,7 @@ def envelope_target(
 
 
 # ----------------------------------------------------------------------------- algorithm
-class EnvelopeMORL(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
+class EnvelopeMORL(DeployedAverageMixin, TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
     """Envelope MORL with SB3's surface (``learn``, ``predict``, ``save``, ``load``, callbacks, logger).
 
     :param reward_dim: K objectives (3).
@@ -411,7 +414,8 @@ class EnvelopeMORL(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
                 weights: np.ndarray | None = None):
         """Actions ``(n,)`` greedy on ``w . Q(s, w)``; ``weights (n, K)`` default: ``eval_weights``.
 
-        With ``deterministic=False`` each slot explores with probability ``exploration_rate``.
+        With ``deterministic=False`` (training) on the online network, each slot exploring with
+        probability ``exploration_rate``; with ``deterministic=True`` on the deployed average.
         """
         obs, single = as_obs_batch(observation, self.observation_space.shape[0])
         w = self.policy.eval_weights if weights is None else weights
@@ -423,8 +427,9 @@ class EnvelopeMORL(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
             if self.tele_hysteresis > 0 and self.serving_obs_slice is not None:
                 start, n = self.serving_obs_slice
                 serving = obs_t[:, start:start + n].argmax(dim=1, keepdim=True)
+            net = self.deployed_net() if deterministic else self.policy.q_net
             action = self.policy.greedy_actions(obs_t, w_t.expand(obs_t.shape[0], -1), serving,
-                                                self.tele_hysteresis).cpu().numpy()
+                                                self.tele_hysteresis, net).cpu().numpy()
         if single:
             action = action[0]
         if deterministic:
@@ -510,6 +515,7 @@ class EnvelopeMORL(TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
             th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
             self.policy.optimizer.step()
             self._sync_target(self._n_updates + i + 1)
+            self._update_deployed(self._n_updates + i + 1)
             losses.append(loss.item()), la.append(loss_a.item()), lb.append(loss_b.item())
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")

@@ -41,6 +41,18 @@ def gradient_steps_per_update(cfg) -> int:
     return max(1, int(round(int(lc.train_freq) * int(cfg.scenario.num_uavs) / k)))
 
 
+def deploy_average_steps(cfg) -> float:
+    """τ of the deployed network's running average in gradient steps (``learn/averaging.py``):
+    ``learner.deploy_average_uav_steps`` over the UAV transitions per gradient step (0: off)."""
+    lc = cfg.learner
+    uav_steps = float(lc.get("deploy_average_uav_steps", 0.0) or 0.0)
+    if uav_steps <= 0:
+        return 0.0
+    k = int(lc.get("uav_transitions_per_gradient_step", 0) or 0)
+    per_step = k if k > 0 else int(lc.train_freq) * int(cfg.scenario.num_uavs) / max(int(lc.gradient_steps), 1)
+    return max(1.0, uav_steps / per_step)
+
+
 def sb3_kwargs(cfg) -> dict:
     """SB3 DQN constructor arguments from ``cfg.learner`` / ``cfg.train`` (shared by both learners)."""
     lc = cfg.learner
@@ -140,10 +152,12 @@ def motion_columns(cfg, builder) -> tuple[int, ...]:
 
 
 def configure_acting(model, cfg, env=None) -> None:
-    """Settings that live outside SB3's constructor: the target-update unit, the handover
+    """Settings that live outside SB3's constructor: the target-update unit, the deployed network's
+    averaging horizon, the handover
     time-to-trigger, and for the factored DDQN head the handover hysteresis and where the
     serving one-hot is in o_t."""
     model.target_update_unit = str(cfg.learner.get("target_update_unit", "gradient_steps"))
+    model.deploy_average_steps = deploy_average_steps(cfg)
     core = getattr(env, "env", env) if env is not None else None
     builder = getattr(core, "obs_builder", None) if core is not None else None
     if builder is None:  # load without an env: rebuild the layout from the config
