@@ -21,6 +21,7 @@ tele_hysteresis: 0.2         # A3-like offset on the learned node advantage [Q u
 tele_hysteresis_scale: q      # q: the offset in Q units; alpha2: times alpha2 / default alpha2 per UAV (edge tier; docs/modeling/learn.md)
 tele_time_to_trigger_s: 0.2  # deployed policy: execute a node request after 0.2 s unchanged, as the references' A3 (docs/modeling/learn.md)
 max_grad_norm: 10.0
+deploy_average_uav_steps: 250000  # the deployed greedy policy (evaluation, checkpoints) acts on the running average of the online weights over ~250k UAV transitions (learn/averaging.py); training acts on the online network
 shield:                      # our extension, not the paper's: separation shield after the policy (docs/modeling/learn.md)
   enabled: false
   margin_factor: 2.0         # replace a primitive whose predicted closest approach is < 2 d_safe (as method=scripted)
