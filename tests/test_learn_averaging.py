@@ -95,3 +95,48 @@ def test_deployed_net_saved_and_old_models_load(tmp_path):
     state = {k: v for k, v in model.policy.state_dict().items() if not k.startswith("q_net_deploy.")}
     loaded.policy.load_state_dict(state)
     th.testing.assert_close(_flat(loaded.policy.q_net_deploy), _flat(model.policy.q_net))
+
+
+# ---------------------------------------------------------------- temporally extended exploration
+def test_zeta_durations_follow_the_truncated_power_law():
+    from hetnet_uav.learn.exploration import zeta_durations
+
+    np.random.seed(0)
+    k = zeta_durations(200_000, 2.0, 100)
+    assert k.min() == 1 and k.max() <= 100
+    z = np.sum(np.arange(1, 101, dtype=float) ** -2.0)  # normalizer of P(k) = k^-2 / z
+    assert np.mean(k == 1) == pytest.approx(1.0 / z, abs=0.005)  # 0.608
+    assert np.mean(k == 2) == pytest.approx(0.25 / z, abs=0.005)  # 0.152
+    assert k.mean() == pytest.approx(np.sum(np.arange(1, 101) ** -1.0) / z, rel=0.03)  # H_100 / z = 3.18
+
+
+def test_held_exploration_holds_each_random_action_for_its_drawn_duration():
+    from hetnet_uav.learn.exploration import HeldExploration
+
+    np.random.seed(1)
+    explore = HeldExploration(max_steps=40)
+    greedy = np.full(500, -1)  # an action id the random draws never give: marks greedy steps
+    trace = np.stack([explore(greedy, 0.05, 35) for _ in range(4000)])  # (T, n)
+    exploring = trace >= 0
+    frac = exploring.mean()
+    z = np.sum(np.arange(1, 41, dtype=float) ** -2.0)
+    mean_k = np.sum(np.arange(1, 41) ** -1.0) / z  # 2.61
+    # a slot starts an exploration with probability eps on each greedy step: fraction eps k / (1 + eps k)
+    assert frac == pytest.approx(0.05 * mean_k / (1 + 0.05 * mean_k), rel=0.05)
+    # within a run of exploring steps the action does not change unless a new run starts right after
+    same = (trace[1:] == trace[:-1]) | ~exploring[1:] | ~exploring[:-1]
+    assert same.mean() > 0.99
+    runs = np.diff(np.flatnonzero(np.diff(np.r_[0, exploring[:, 0].astype(int), 0]) != 0))[::2]
+    assert runs.max() > 10  # long holds happen (P(k >= 11) ~ 6 %)
+    # one step is plain epsilon-greedy: no action is held
+    plain = HeldExploration(max_steps=1)
+    t2 = np.stack([plain(greedy, 0.5, 35) for _ in range(200)])
+    assert (t2 >= 0).mean() == pytest.approx(0.5, abs=0.05)
+
+
+def test_factory_sets_the_hold_from_seconds():
+    cfg = compose(OV + ["method=ddqn", "learner.exploration_hold_max_s=2.0"])
+    model = make_learner(cfg, SwarmVecEnv(SwarmEnv(cfg)))
+    assert model.explore.max_steps == 40  # 2 s / 0.05 s
+    cfg = compose(OV + ["method=envelope", "learner.exploration_hold_max_s=0"])
+    assert make_learner(cfg, SwarmVecEnv(SwarmEnv(cfg))).explore.max_steps == 1

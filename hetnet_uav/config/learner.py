@@ -44,6 +44,8 @@ class LearnerConfig:
     exploration_fraction: float = bounded(ge=0.0, le=1.0)
     exploration_initial_eps: float = bounded(ge=0.0, le=1.0)
     exploration_final_eps: float = bounded(ge=0.0, le=1.0)
+    exploration_hold_max_s: float = bounded(0.0, ge=0.0, le=60.0)  # temporally extended epsilon-greedy: a random action held up to this long (0 or one step: plain epsilon-greedy)
+    exploration_hold_exponent: float = bounded(2.0, gt=1.0, le=10.0)  # P(hold k steps) ∝ k^-exponent
     net_arch: List[int] = bounded(default_factory=lambda: [256, 256], ge=1, min_length=1)  # hidden layer widths
     max_grad_norm: float = bounded(gt=0.0)
     deploy_average_uav_steps: float = bounded(0.0, ge=0.0)  # deployed greedy policy: running average of the online weights over this many UAV transitions (0: the online network)

@@ -163,6 +163,8 @@ class DoubleDQN(DeployedAverageMixin, TimeToTriggerMixin, ShieldMixin, TargetSyn
     #: ``(column, alpha2_ref)``: with it the offset is ``h * alpha2 / alpha2_ref`` per UAV, i.e. fixed in
     #: units of the network objective when the edge tier changes alpha (``learner.tele_hysteresis_scale``)
     tele_hysteresis_alpha2: tuple[int, float] | None = None
+    #: ``(greedy (n,), epsilon, n_actions) -> (n,)`` training-time exploration (``learn.factory``: HeldExploration)
+    explore = staticmethod(epsilon_greedy)
 
     def greedy_actions(self, observation, deployed: bool = False) -> np.ndarray:
         """``argmax_a Q(s, a)`` for ``observation (n, D)`` or ``(D,)`` (fast path of SB3's predict), Q the
@@ -202,7 +204,7 @@ class DoubleDQN(DeployedAverageMixin, TimeToTriggerMixin, ShieldMixin, TargetSyn
         if deterministic:
             action = self.apply_time_to_trigger(observation, action)
         else:
-            action = epsilon_greedy(action, self.exploration_rate, int(self.action_space.n))
+            action = self.explore(action, self.exploration_rate, int(self.action_space.n))
         return self.apply_shield(observation, action), state
 
     def compute_target(self, replay_data) -> th.Tensor:

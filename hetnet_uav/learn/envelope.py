@@ -330,7 +330,10 @@ def envelope_target(
 
 # ----------------------------------------------------------------------------- algorithm
 class EnvelopeMORL(DeployedAverageMixin, TimeToTriggerMixin, ShieldMixin, TargetSyncMixin, DQN):
-    """Envelope MORL with SB3's surface (``learn``, ``predict``, ``save``, ``load``, callbacks, logger).
+    """
+
+    #: ``(greedy (n,), epsilon, n_actions) -> (n,)`` training-time exploration (``learn.factory``: HeldExploration)
+    explore = staticmethod(epsilon_greedy)Envelope MORL with SB3's surface (``learn``, ``predict``, ``save``, ``load``, callbacks, logger).
 
     :param reward_dim: K objectives (3).
     :param eval_weights: preference ``(K,)`` on the simplex for ``predict`` / evaluation.
@@ -435,7 +438,7 @@ class EnvelopeMORL(DeployedAverageMixin, TimeToTriggerMixin, ShieldMixin, Target
         if deterministic:
             action = self.apply_time_to_trigger(observation, action)
         else:
-            action = epsilon_greedy(action, self.exploration_rate, int(self.action_space.n))
+            action = self.explore(action, self.exploration_rate, int(self.action_space.n))
         return self.apply_shield(observation, action), state
 
     def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):

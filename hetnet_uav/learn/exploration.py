@@ -1,4 +1,5 @@
-"""Acting helpers shared by the learners: per-slot epsilon-greedy, cached train/eval mode, replay refill guard.
+"""Acting helpers shared by the learners: per-slot epsilon-greedy (plain or temporally extended),
+cached train/eval mode, replay refill guard.
 
 SB3's ``DQN.predict`` draws one coin for the whole batch, so with M UAV slots either all
 UAVs explore at a step or none does. Here every slot draws its own coin with the same
@@ -25,6 +26,54 @@ def epsilon_greedy(greedy: np.ndarray, epsilon: float, n_actions: int) -> np.nda
     if explore.any():
         greedy[explore] = np.random.randint(n_actions, size=int(explore.sum()))
     return greedy
+
+
+def zeta_durations(n: int, exponent: float, max_steps: int) -> np.ndarray:
+    """``(n,)`` hold durations in ``[1, max_steps]`` steps with ``P(k) ∝ k^-exponent`` (a truncated
+    zeta law; ``np.random``). With exponent 2 and 100 steps: mean 3.2 steps, 3 % of draws ≥ 20 steps."""
+    k = np.arange(1, int(max_steps) + 1, dtype=np.float64)
+    cdf = np.cumsum(k ** -float(exponent))
+    return 1 + np.searchsorted(cdf / cdf[-1], np.random.rand(int(n)), side="right").clip(0, int(max_steps) - 1)
+
+
+class HeldExploration:
+    """Temporally extended epsilon-greedy ("εz-greedy", Dabney, Ostrovski & Barreto, ICLR 2021).
+
+    A slot that is not exploring starts, with probability epsilon, an exploration: a uniform
+    random action held for a duration drawn from :func:`zeta_durations`; otherwise it acts
+    greedily. One-step random actions cannot show that a manoeuvre pays only when it is kept
+    up: starting a climb from a hover costs ~10 steps of rotor energy (λ‖a_mot‖² ≈ 0.18 per step
+    against 0.014 for level flight) before the progress it buys, so under plain epsilon-greedy
+    a climb is a blip that costs and the greedy policy never climbs (docs/modeling/learn.md).
+
+    :param max_steps: longest hold [control steps]; 1 is plain epsilon-greedy.
+    :param exponent: of the zeta law (2: Dabney et al.'s default).
+    """
+
+    def __init__(self, max_steps: int, exponent: float = 2.0):
+        if int(max_steps) < 1:
+            raise ValueError(f"learner.exploration_hold_max_s gives {max_steps} steps; it must be >= 1 step")
+        self.max_steps, self.exponent = int(max_steps), float(exponent)
+        self.remaining = np.zeros(0, dtype=np.int64)  # steps left of each slot's held action
+        self.held = np.zeros(0, dtype=np.int64)
+
+    def __call__(self, greedy: np.ndarray, epsilon: float, n_actions: int) -> np.ndarray:
+        """Actions ``(n,)`` for the greedy ones ``greedy (n,)`` (one slot per UAV)."""
+        greedy = np.asarray(greedy)
+        if greedy.ndim == 0 or self.max_steps == 1:
+            return epsilon_greedy(greedy, epsilon, n_actions)
+        n = greedy.shape[0]
+        if self.remaining.shape[0] != n:
+            self.remaining, self.held = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+        start = (self.remaining <= 0) & (np.random.rand(n) < epsilon)
+        if start.any():
+            k = int(start.sum())
+            self.held[start] = np.random.randint(n_actions, size=k)
+            self.remaining[start] = zeta_durations(k, self.exponent, self.max_steps)
+        exploring = self.remaining > 0
+        out = np.where(exploring, self.held, greedy)
+        self.remaining[exploring] -= 1
+        return out
 
 
 class CachedModeMixin:

@@ -13,6 +13,7 @@ from stable_baselines3.common.logger import configure
 from .ddqn import DoubleDQN
 from .device_buffer import replay_buffer_kwargs  # scale-io: replay on the torch device (CUDA)
 from .envelope import EnvelopeMORL
+from .exploration import HeldExploration
 from .handover import TimeToTrigger
 from .shield import SeparationShield
 
@@ -158,6 +159,8 @@ def configure_acting(model, cfg, env=None) -> None:
     serving one-hot is in o_t."""
     model.target_update_unit = str(cfg.learner.get("target_update_unit", "gradient_steps"))
     model.deploy_average_steps = deploy_average_steps(cfg)
+    hold_steps = max(1, int(round(float(cfg.learner.get("exploration_hold_max_s", 0.0)) / float(cfg.physics.dt_s))))
+    model.explore = HeldExploration(hold_steps, float(cfg.learner.get("exploration_hold_exponent", 2.0)))
     core = getattr(env, "env", env) if env is not None else None
     builder = getattr(core, "obs_builder", None) if core is not None else None
     if builder is None:  # load without an env: rebuild the layout from the config
