@@ -14,7 +14,7 @@ gradient_steps: 1
 exploration_fraction: 0.3
 exploration_initial_eps: 1.0
 exploration_final_eps: 0.05
-exploration_hold_max_s: 5.0  # temporally extended epsilon-greedy (Dabney et al. 2021): an exploration holds its random action k steps, P(k) ∝ k^-2, k <= 5 s (learn/exploration.py)
+exploration_hold_max_s: 0.0  # > 0: temporally extended epsilon-greedy (Dabney et al. 2021), an exploration holds its random action k steps, P(k) ∝ k^-2, up to this long; off: it raised collisions (docs/modeling/learn.md)
 exploration_hold_exponent: 2.0
 net_arch: [256, 256]
 q_head: factored             # Q = V + A_mot(primitive) + A_tele(node) (docs/modeling/learn.md); flat: one 35-way head
