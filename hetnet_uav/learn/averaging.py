@@ -1,11 +1,8 @@
 """The deployed network: a running average of the online Q-network's weights.
 
-The greedy policy of one snapshot of a DQN's online network moves a lot between snapshots: at
-M = 20 the checkpoints of one run reached 0.10 / 0.25 / 0.42 / 0.12 of their targets at 250k /
-500k / 750k / 1M transitions, while the online learner (whose network changes by ~1,200
-gradient steps within one flight) reached 0.70 of its flights over the last third. A snapshot
-keeps its own wrong rankings (a UAV hovering short of its target leaves its observation
-unchanged, so it stays); the average of the last checkpoints' weights reached 0.37 (docs/modeling/learn.md).
+One snapshot of a DQN's online network keeps its own wrong rankings of small action gaps (a UAV
+that hovers short of its target leaves its observation unchanged, so it stays), and the greedy
+policies of successive snapshots differ a lot (docs/modeling/learn.md, "The deployed policy").
 
 So every learner keeps beside its online network ``q_net`` a third network ``q_net_deploy``
 whose weights follow an exponential moving average of the online weights, one update after
@@ -13,8 +10,8 @@ every gradient step,
 
     θ_deploy <- θ_deploy + max(1 / τ, 1 / n) (θ_online - θ_deploy),
 
-n the gradient steps so far (a plain running mean until n = τ, so the random initial weights
-do not linger) and τ = ``learner.deploy_average_uav_steps`` / ``uav_transitions_per_gradient_step``
+n the gradient steps so far (a plain running mean until n = τ, so that the average does not
+start from the random initial weights) and τ = ``learner.deploy_average_uav_steps`` / ``uav_transitions_per_gradient_step``
 gradient steps. Training acts (ε-greedy) and bootstraps with the online and target networks as
 before; the *deployed* greedy policy (``predict(deterministic=True)``: evaluation, checkpoints,
 ``uav-hier eval``) uses ``q_net_deploy``. The same for every learner (Polyak averaging of the
