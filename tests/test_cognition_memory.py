@@ -4,7 +4,7 @@ import numpy as np
 
 from hetnet_uav.cognition.edge_agent import EdgeAgents
 from hetnet_uav.cognition.memory import FewShotMemory
-from hetnet_uav.cognition.semantics import APPROACHING, CRITICAL, SAFE, STABLE, WARNING
+from hetnet_uav.cognition.semantics import APPROACHING, CRITICAL, DEGRADED, SAFE, STABLE, WARNING
 from hetnet_uav.cognition.wrapper import CognitiveSwarmEnv
 from cognition_helpers import FakeSwarmEnv, ScriptedBackend, cfg_for
 
@@ -38,17 +38,25 @@ def test_threshold_trigger_cases():
 
 
 def test_return_to_transit_trigger():
-    """A Safe UAV with a Stable link reflects again while its weights are off the default α
-    (so the safety weights of an encounter do not stick for the rest of the flight)."""
+    """A Safe UAV reflects again while its weights are off the default α with a Stable link,
+    or while it still carries an encounter's safety weight on any link (so the safety weights
+    of an encounter do not stick for the rest of the flight)."""
     agents = EdgeAgents(cfg_for(num_uavs=5), 5)
     sem = agents.semantic_state(_sem_env().snapshot())
     sem.neighbour_zone[:] = SAFE
-    sem.link_state[:] = [STABLE, STABLE, STABLE, STABLE, 1]  # the last one Degraded
+    sem.link_state[:] = [STABLE, STABLE, STABLE, STABLE, DEGRADED]
     default = agents.default_alpha  # (0.769, 0.077, 0.154)
     weights = np.array([default, [0.2, 0.1, 0.7], default + [0.04, -0.02, -0.02], [0.5, 0.3, 0.2], [0.2, 0.1, 0.7]])
     calm, have = np.zeros(5), np.ones(5, dtype=bool)
-    assert agents.triggers(sem, calm, have, weights).tolist() == [False, True, False, True, False]
+    assert agents.triggers(sem, calm, have, weights).tolist() == [False, True, False, True, True]
     assert not agents.triggers(sem, calm, have).any()  # without weights: the rule is off
+    # on a Degraded link the reliability row (0.6, 0.25, 0.15) stays put: alpha3 0.15 is the default's
+    sem.link_state[:] = DEGRADED
+    weights = np.array([[0.6, 0.25, 0.15], [0.6, 0.25, 0.21], [0.6, 0.2, 0.2], default, [0.3, 0.1, 0.6]])
+    assert agents.triggers(sem, calm, have, weights).tolist() == [False, True, False, False, True]
+    # near a neighbour the Warning weights are what the zone asks for: triggered by the zone, as before
+    sem.neighbour_zone[:] = WARNING
+    assert agents.triggers(sem, calm, have, weights).all()
 
 
 def test_always_trigger():

@@ -9,10 +9,12 @@ that one Euclidean distance weighs them alike.
 Reflection trigger (``cognition.trigger``): ``threshold`` — the UAV's scalarized reward
 summed over the last full interval is below rho_thresh, or its nearest neighbour is in the
 Warning or Critical zone, or its link is in Hand-over, or (*return to transit*) it is Safe
-with a Stable link while its weights still differ from the default α by more than 0.05 —
-without that last rule a UAV kept the safety weights of its first encounter for the rest of
-its flight (measured: mean α1 0.46, α3 0.44 over evaluation flights, 3.5 calls per 60 s
-flight); ``always`` — every UAV, every tick. A UAV whose previous call is still outstanding
+and either its link is Stable while its weights still differ from the default α by more than
+0.05, or its safety weight α3 is still more than 0.05 above the default's, whatever the link —
+without these rules a UAV kept the safety weights of its first encounter for the rest of its
+flight (measured: mean α1 0.46, α3 0.44 over evaluation flights, 3.5 calls per 60 s flight;
+with the Stable rule alone, flights on a Degraded link that missed their targets still
+averaged α3 0.40); ``always`` — every UAV, every tick. A UAV whose previous call is still outstanding
 is not prompted again.
 """
 
@@ -163,8 +165,11 @@ class EdgeAgents:
         near = sem.neighbour_zone != SAFE  # Warning or Critical
         trig = low | near | (sem.link_state == HANDOVER)
         if weights is not None:
-            off_default = np.abs(np.asarray(weights, dtype=float) - self.default_alpha).max(axis=1) > 0.05
+            w = np.asarray(weights, dtype=float)
+            off_default = np.abs(w - self.default_alpha).max(axis=1) > 0.05
             trig |= off_default & ~near & (sem.link_state == STABLE)
+            # a past encounter's safety weight while Safe, whatever the link (a Degraded link is no trigger)
+            trig |= ~near & (w[:, 2] > self.default_alpha[2] + 0.05)
         return trig
 
     # ------------------------------------------------------------------ memory
