@@ -208,3 +208,16 @@ def test_dry_run_prints_the_plan_and_runs_nothing(tmp_path):
     assert "  fig3a: 27 jobs (15 learned), 0 finished" in lines
     assert "  fig3c: 243 jobs (135 learned), 0 finished" in lines
     assert not (tmp_path / "r").exists() and not (tmp_path / "w").exists()
+
+
+def test_interrupt_reaches_a_job_that_ignores_sigint():
+    """A job started from a backgrounded shell ignores SIGINT; the driver's stop still reaches its
+    runner (SIGTERM, handled like Ctrl-C) instead of killing it after the grace period."""
+    from hetnet_uav.cli.reproduce import _interrupt
+
+    code = ("import signal, sys, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+            "signal.signal(signal.SIGTERM, lambda *a: sys.exit(7)); print('ready', flush=True); time.sleep(60)")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    _interrupt([proc], grace_s=20.0)
+    assert proc.returncode == 7  # its own handler ran (SIGKILL would give -9)

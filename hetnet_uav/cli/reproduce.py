@@ -199,11 +199,13 @@ def _now() -> str:
 
 # --------------------------------------------------------------------------- one job
 def _interrupt(procs: Sequence[subprocess.Popen], grace_s: float = 60.0) -> None:
-    """SIGINT to each running job (the runner checkpoints and writes job_status.json), then
-    SIGKILL to those still running after ``grace_s``: no job outlives the driver."""
+    """SIGTERM to each running job (the runner handles it as Ctrl-C: it checkpoints and writes
+    job_status.json), then SIGKILL to those still running after ``grace_s``: no job outlives the
+    driver. Not SIGINT: a driver started in the background by a shell (``cmd &``) passes on an
+    ignored SIGINT to its jobs, which then trained on until killed."""
     for p in procs:
         if p.poll() is None:
-            p.send_signal(signal.SIGINT)
+            p.send_signal(signal.SIGTERM)
     t0 = time.monotonic()
     for p in procs:
         try:
@@ -296,7 +298,7 @@ class Driver:
                     self._procs.pop(job.key, None)
 
     def stop(self, grace_s: float = 60.0) -> None:
-        """Interrupt the running jobs (SIGINT: each runner checkpoints and writes its status)."""
+        """Interrupt the running jobs (SIGTERM: each runner checkpoints and writes its status)."""
         with self._lock:
             self._stopping = True
             procs = list(self._procs.values())
