@@ -36,6 +36,8 @@ BUDGET = [
     "learner.batch_size=64", "learner.net_arch=[64,64]", "learner.train_freq=1", "learner.exploration_fraction=0.3",
     # one gradient step per swarm step (5 UAV transitions), the target copied every 100 of them
     "learner.uav_transitions_per_gradient_step=5", "learner.target_update_interval=100",
+    # the deployed running average over the last quarter of the budget, as quick's 250k of 10^6
+    "learner.deploy_average_uav_steps=10000",
 ]
 TRANSPORT_MARGIN = 10.0
 SURVIVAL_MARGIN_STEPS = 10.0

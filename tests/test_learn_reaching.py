@@ -42,6 +42,8 @@ BUDGET = [
     "learner.learning_rate=1e-3", "learner.learning_starts=1000", "learner.buffer_size=100000",
     "learner.batch_size=64", "learner.net_arch=[64,64]", "learner.train_freq=1",
     "learner.uav_transitions_per_gradient_step=5", "learner.target_update_interval=250",
+    # the deployed running average over the last quarter of the budget, as quick's 250k of 10^6
+    "learner.deploy_average_uav_steps=25000",
     "env.observation.target_boundary=false", "learner.motion_features=[]",
 ]
 REACH_MARGIN = 0.4

@@ -29,6 +29,8 @@ BUDGET = [
     "train.total_uav_steps=150000", "learner.learning_rate=1e-3", "learner.learning_starts=2000",
     "learner.buffer_size=150000", "learner.batch_size=64", "learner.net_arch=[64,64]",
     "learner.train_freq=1", "learner.uav_transitions_per_gradient_step=8", "learner.target_update_interval=250",
+    # the deployed running average over the last quarter of the budget, as quick's 250k of 10^6
+    "learner.deploy_average_uav_steps=37500",
 ]
 REACH_MARGIN = 0.3  # greedy reached >= random (0) + this
 COLLISION_FACTOR = 0.5  # greedy collisions per flight <= this x scripted_naive's
