@@ -56,6 +56,7 @@ def test_ddqn_filters_only_deterministic_node_requests():
         return th.zeros(b, 1), th.tensor([[0.0, 1.0]]).expand(b, -1), th.tensor([[0.0, 1.0]]).expand(b, -1)
 
     model.q_net.heads = fake_heads
+    model.policy.q_net_deploy.heads = fake_heads  # the deployed policy acts on the running average
     model.shield = None  # the toy observation has no neighbour block
     model.tele_hysteresis = 0.2
     model.serving_obs_slice = (0, 2)
