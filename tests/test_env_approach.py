@@ -135,15 +135,21 @@ def test_action_term_prices_the_chosen_primitive_at_once():
     assert off[0] == pytest.approx(0.0)  # t* = 0, d* = 24.2 m: beyond the reach either way
 
 
-@pytest.mark.parametrize("m,k", [(1, 4), (3, 2), (40, 4), (1000, 6)])
-def test_compiled_primitive_clearance_equals_the_numpy_reference(m, k):
-    from hetnet_uav.env.approach import primitive_clearance_reference
-
+def _random_neighbours(m, k):
+    """A random swarm of m UAVs with k listed neighbours each (some absent): rng and the arrays."""
     rng = np.random.default_rng(m)
     pos = rng.uniform(0.0, 50.0, (m, 3))
     vel = rng.normal(0.0, 8.0, (m, 3))
     idx = rng.integers(-1, m, (m, k))
     present = rng.random((m, k)) < 0.8
+    return rng, pos, vel, idx, present
+
+
+@pytest.mark.parametrize("m,k", [(1, 4), (3, 2), (40, 4), (1000, 6)])
+def test_compiled_primitive_clearance_equals_the_numpy_reference(m, k):
+    from hetnet_uav.env.approach import primitive_clearance_reference
+
+    rng, pos, vel, idx, present = _random_neighbours(m, k)
     fast = primitive_clearance(pos, vel, idx, present, PRIMITIVES, 2.0)
     ref = primitive_clearance_reference(pos, vel, idx, present, PRIMITIVES, 2.0)
     assert np.array_equal(np.isinf(fast), np.isinf(ref))
@@ -156,11 +162,7 @@ def test_compiled_primitive_clearance_equals_the_numpy_reference(m, k):
 def test_compiled_closest_approach_equals_the_numpy_reference(m, k):
     from hetnet_uav.env.approach import closest_approach_reference
 
-    rng = np.random.default_rng(m)
-    pos = rng.uniform(0.0, 50.0, (m, 3))
-    vel = rng.normal(0.0, 8.0, (m, 3))
-    idx = rng.integers(-1, m, (m, k))
-    present = rng.random((m, k)) < 0.8
+    rng, pos, vel, idx, present = _random_neighbours(m, k)
     rows = np.arange(m)[::-1].copy()
     mine = PRIMITIVES[rng.integers(0, 7, m)]  # the chosen primitives' set-points (the action term)
     for kwargs in ({}, {"rows": rows}, {"own_vel_mps": mine}):
