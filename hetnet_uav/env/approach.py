@@ -38,6 +38,16 @@ def _closest(r: np.ndarray, v: np.ndarray, horizon_s: float) -> tuple[np.ndarray
     return t, np.sqrt(np.einsum("...k,...k->...", gap, gap))
 
 
+def _pair_closest(rx, ry, rz, vx, vy, vz, horizon_s):  # pragma: no cover - compiled
+    """Closest approach of one pair under constant velocities (relative position r [m], velocity v
+    [m/s]): ``(t*, d*)``, t* = clip(-r.v / |v|^2, 0, T_h) [s] (0 when |v| ~ 0), d* = |r + v t*| [m]."""
+    vv = vx * vx + vy * vy + vz * vz
+    t = -(rx * vx + ry * vy + rz * vz) / vv if vv > 1e-12 else 0.0
+    t = min(max(t, 0.0), horizon_s)
+    gx, gy, gz = rx + vx * t, ry + vy * t, rz + vz * t
+    return t, np.sqrt(gx * gx + gy * gy + gz * gz)
+
+
 def _approach_loop(pos, vel, own, present, j, mine, horizon_s, t_out, d_out):  # pragma: no cover - compiled
     """Compiled body of :func:`closest_approach`: ``t_out, d_out (R, K)``."""
     for i in range(own.shape[0]):
@@ -48,14 +58,9 @@ def _approach_loop(pos, vel, own, present, j, mine, horizon_s, t_out, d_out):  #
                 d_out[i, k] = np.inf
                 continue
             n = j[i, k]
-            rx, ry, rz = pos[n, 0] - pos[m, 0], pos[n, 1] - pos[m, 1], pos[n, 2] - pos[m, 2]
-            vx, vy, vz = vel[n, 0] - mine[i, 0], vel[n, 1] - mine[i, 1], vel[n, 2] - mine[i, 2]
-            vv = vx * vx + vy * vy + vz * vz
-            t = -(rx * vx + ry * vy + rz * vz) / vv if vv > 1e-12 else 0.0
-            t = min(max(t, 0.0), horizon_s)
-            gx, gy, gz = rx + vx * t, ry + vy * t, rz + vz * t
-            t_out[i, k] = t
-            d_out[i, k] = np.sqrt(gx * gx + gy * gy + gz * gz)
+            t_out[i, k], d_out[i, k] = _pair_closest(pos[n, 0] - pos[m, 0], pos[n, 1] - pos[m, 1], pos[n, 2] - pos[m, 2],
+                                                     vel[n, 0] - mine[i, 0], vel[n, 1] - mine[i, 1],
+                                                     vel[n, 2] - mine[i, 2], horizon_s)
 
 
 def closest_approach(pos_m: np.ndarray, vel_mps: np.ndarray, idx: np.ndarray, present: np.ndarray,
@@ -111,13 +116,8 @@ def _clearance_loop(pos, vel, own, present, j, vp, horizon_s, out):  # pragma: n
                 if not present[i, k]:
                     continue
                 n = j[i, k]
-                rx, ry, rz = pos[n, 0] - pos[m, 0], pos[n, 1] - pos[m, 1], pos[n, 2] - pos[m, 2]
-                vx, vy, vz = vel[n, 0] - vp[p, 0], vel[n, 1] - vp[p, 1], vel[n, 2] - vp[p, 2]
-                vv = vx * vx + vy * vy + vz * vz
-                t = -(rx * vx + ry * vy + rz * vz) / vv if vv > 1e-12 else 0.0
-                t = min(max(t, 0.0), horizon_s)
-                gx, gy, gz = rx + vx * t, ry + vy * t, rz + vz * t
-                d = np.sqrt(gx * gx + gy * gy + gz * gz)
+                _, d = _pair_closest(pos[n, 0] - pos[m, 0], pos[n, 1] - pos[m, 1], pos[n, 2] - pos[m, 2],
+                                     vel[n, 0] - vp[p, 0], vel[n, 1] - vp[p, 1], vel[n, 2] - vp[p, 2], horizon_s)
                 if d < best:
                     best = d
             out[i, p] = best
@@ -126,6 +126,7 @@ def _clearance_loop(pos, vel, own, present, j, vp, horizon_s, out):  # pragma: n
 try:
     from numba import njit
 
+    _pair_closest = njit(cache=True, inline="always")(_pair_closest)  # bound before the loops compile
     _clearance_kernel = njit(cache=True)(_clearance_loop)
     _approach_kernel = njit(cache=True)(_approach_loop)
 except ImportError:  # numba is a dependency; the references serve without it
